@@ -1,0 +1,34 @@
+//! The contract shared by the ITD3 trainer (`itd3-train`) and the no_std runtime
+//! (`itd3-embedded`).
+//!
+//! Everything both sides must agree on lives here and only here:
+//! - [`spec`]: model widths ([`ModelSpec`]) and the sizes derived from them, usable in `const`
+//!   contexts so firmware can size its buffers at compile time;
+//! - [`obs`]: the observation layout ([`ObsSpec`]) and the one pipeline that turns a raw LiDAR
+//!   scan, a pose, a goal and the previous action into the network input;
+//! - [`action`]: scaling of the policy's `[-1, 1]^2` output to wheel-level velocities;
+//! - [`geometry`]: 2D poses on nalgebra's fixed-size types;
+//! - [`math`]: the scalar reference maths (ReLU, tanh, AvgL1Norm, int8 quantisation);
+//! - [`weights`]: the postcard weight-file format, decoded in place without allocation.
+//!
+//! The crate is `no_std` and allocation-free by default; the `alloc` feature adds the weight-file
+//! encoder used by the trainer.
+#![cfg_attr(not(test), no_std)]
+#![forbid(unsafe_code)]
+#![warn(missing_docs)]
+
+#[cfg(any(feature = "alloc", test))]
+extern crate alloc;
+
+pub mod action;
+pub mod geometry;
+pub mod math;
+pub mod obs;
+pub mod spec;
+pub mod weights;
+
+pub use action::{ActionBounds, Velocity};
+pub use geometry::Pose2;
+pub use obs::{LidarScan, ObsError, ObsSpec};
+pub use spec::{Arch, LayerShape, ModelSpec, Preset};
+pub use weights::{Encoding, WeightError, WeightFile};

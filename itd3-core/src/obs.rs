@@ -1,0 +1,411 @@
+//! The observation layout and the one pipeline that builds it, used by the simulator and by a
+//! robot's firmware alike.
+//!
+//! Layout of the `beams + 5` floats (offsets given by [`ObsSpec`]'s methods):
+//!
+//! | index        | content                                                         |
+//! |--------------|-----------------------------------------------------------------|
+//! | `0..B`       | LiDAR bins, range / `max_range`, in `[0, 1]`                    |
+//! | `B`          | goal distance / `goal_distance_scale`, clipped to `[0, 1]`      |
+//! | `B+1`, `B+2` | cos and sin of the goal bearing in the robot frame              |
+//! | `B+3`, `B+4` | previous normalised action (linear, angular), in `[-1, 1]`      |
+//!
+//! Bin `i` is centred on bearing `i · 2π/B` (counter-clockwise, bin 0 straight ahead) and takes
+//! the **minimum** of the raw readings whose bearing rounds to it, so a 360- or 720-beam scan
+//! reduces to `B` bins without losing the nearest obstacle.
+//!
+//! ## Sanitising rule (per raw reading, then per bin)
+//! - NaN: an invalid return, ignored;
+//! - negative or `-inf`: "too close to measure" (REP 117), reads as 0;
+//! - beyond `max_range` or `+inf`: "nothing in range", reads as `max_range`;
+//! - a reading whose bearing is not finite is ignored;
+//! - a bin with no valid reading at all reads as 0: an unknown sector counts as blocked, the
+//!   conservative choice for a robot.
+//!
+//! Non-finite goal coordinates read as "far away, straight ahead" (distance 1, bearing 0); a
+//! goal at the robot's centre has bearing 0; a non-finite previous action reads as 0.
+
+use core::f32::consts::TAU;
+
+use nalgebra::{Point2, Vector2};
+use serde::{Deserialize, Serialize};
+
+use crate::action::{clamp_unit, ActionBounds};
+use crate::geometry::Pose2;
+
+/// Observation settings; written into every weight file so that a robot with another sensor
+/// setup is refused at load time.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ObsSpec {
+    /// Number of LiDAR bins `B` the model sees (360° around the robot).
+    pub beams: usize,
+    /// LiDAR range (m): readings are truncated to it and divided by it.
+    pub max_range: f32,
+    /// Goal distances (m) are divided by this and clipped to 1.
+    pub goal_distance_scale: f32,
+    /// Velocity bounds the policy's normalised actions are scaled to.
+    pub bounds: ActionBounds,
+}
+
+/// A raw LiDAR scan in the robot frame, as a ROS `LaserScan` carries it.
+#[derive(Clone, Copy, Debug)]
+pub struct LidarScan<'a> {
+    /// Ranges (m), one per beam; any value is accepted (see the module's sanitising rule).
+    pub ranges: &'a [f32],
+    /// Bearing of `ranges[0]` (rad, counter-clockwise, 0 straight ahead).
+    pub angle_min: f32,
+    /// Bearing step between consecutive beams (rad).
+    pub angle_increment: f32,
+}
+
+/// Why an observation could not be built.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum ObsError {
+    /// The output buffer is not `beams + 5` long.
+    OutputLength {
+        /// Length the spec requires.
+        expected: usize,
+        /// Length given.
+        found: usize,
+    },
+}
+
+impl core::fmt::Display for ObsError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ObsError::OutputLength { expected, found } => write!(
+                f,
+                "observation buffer holds {found} floats but the spec needs {expected}"
+            ),
+        }
+    }
+}
+
+impl core::error::Error for ObsError {}
+
+/// Number of non-LiDAR features (goal distance, cos, sin, previous linear and angular action).
+pub const EXTRA_FEATURES: usize = 5;
+
+impl ObsSpec {
+    /// Our default sensor: 24 bins over 360°, 3.5 m range, goal distance over 15 m (the default
+    /// room's diagonal is about 14 m), the paper's action bounds.
+    pub const DEFAULT: Self = Self {
+        beams: 24,
+        max_range: 3.5,
+        goal_distance_scale: 15.0,
+        bounds: ActionBounds::PAPER,
+    };
+
+    /// Length of the observation vector: `beams + 5`.
+    pub const fn obs_dim(&self) -> usize {
+        self.beams + EXTRA_FEATURES
+    }
+
+    /// Index of the normalised goal distance.
+    pub const fn goal_distance_index(&self) -> usize {
+        self.beams
+    }
+
+    /// Index of the previous linear action (the angular one follows it).
+    pub const fn prev_action_index(&self) -> usize {
+        self.beams + 3
+    }
+
+    /// Bearing (rad, robot frame) of bin `i`'s centre.
+    pub fn bin_bearing(&self, i: usize) -> f32 {
+        i as f32 * (TAU / self.beams as f32)
+    }
+
+    /// True if the spec is usable: `1..=4096` beams, positive finite ranges and bounds.
+    pub fn is_valid(&self) -> bool {
+        self.beams >= 1
+            && self.beams <= crate::spec::MAX_WIDTH - EXTRA_FEATURES
+            && self.max_range.is_finite()
+            && self.max_range > 0.0
+            && self.goal_distance_scale.is_finite()
+            && self.goal_distance_scale > 0.0
+            && self.bounds.is_valid()
+    }
+
+    /// Sanitises one raw range reading; `None` for an invalid (NaN) return.
+    #[inline]
+    pub fn sanitize_range(&self, r: f32) -> Option<f32> {
+        if r.is_nan() {
+            None
+        } else if r < 0.0 {
+            Some(0.0)
+        } else if r > self.max_range {
+            Some(self.max_range)
+        } else {
+            Some(r)
+        }
+    }
+
+    /// Reduces a raw scan of any beam count to `beams` normalised bins (minimum per sector).
+    /// `out` must hold exactly `beams` floats.
+    pub fn bin_scan(&self, scan: &LidarScan<'_>, out: &mut [f32]) -> Result<(), ObsError> {
+        if out.len() != self.beams {
+            return Err(ObsError::OutputLength {
+                expected: self.beams,
+                found: out.len(),
+            });
+        }
+        // Start above any valid reading; bins still above max_range afterwards saw nothing.
+        let empty = f32::INFINITY;
+        out.fill(empty);
+        let per_bin = self.beams as f32 / TAU;
+        for (k, &r) in scan.ranges.iter().enumerate() {
+            let bearing = scan.angle_min + k as f32 * scan.angle_increment;
+            let Some(r) = self.sanitize_range(r) else {
+                continue;
+            };
+            if !bearing.is_finite() {
+                continue;
+            }
+            let bin = (libm::roundf(bearing * per_bin) as i64).rem_euclid(self.beams as i64);
+            let slot = &mut out[bin as usize];
+            if r < *slot {
+                *slot = r;
+            }
+        }
+        let inv = 1.0 / self.max_range;
+        for v in out.iter_mut() {
+            *v = if *v == empty { 0.0 } else { *v * inv };
+        }
+        Ok(())
+    }
+
+    /// Writes the goal features (normalised distance, cos, sin of the bearing) for a goal given
+    /// in the robot frame (+x forward, +y left, metres).
+    pub fn goal_features(&self, goal_in_robot: Vector2<f32>) -> [f32; 3] {
+        let (x, y) = (goal_in_robot.x, goal_in_robot.y);
+        if !(x.is_finite() && y.is_finite()) {
+            return [1.0, 1.0, 0.0];
+        }
+        let dist = libm::sqrtf(x * x + y * y);
+        let norm = (dist / self.goal_distance_scale).min(1.0);
+        if dist > 1e-6 {
+            [norm, x / dist, y / dist]
+        } else {
+            [norm, 1.0, 0.0]
+        }
+    }
+
+    /// Builds the observation from a raw scan, the goal in the robot frame and the previous
+    /// normalised action. `out` must hold exactly [`Self::obs_dim`] floats.
+    pub fn observe_relative(
+        &self,
+        scan: &LidarScan<'_>,
+        goal_in_robot: Vector2<f32>,
+        prev_action: [f32; 2],
+        out: &mut [f32],
+    ) -> Result<(), ObsError> {
+        if out.len() != self.obs_dim() {
+            return Err(ObsError::OutputLength {
+                expected: self.obs_dim(),
+                found: out.len(),
+            });
+        }
+        let (lidar, rest) = out.split_at_mut(self.beams);
+        self.bin_scan(scan, lidar)?;
+        rest[..3].copy_from_slice(&self.goal_features(goal_in_robot));
+        rest[3] = clamp_unit(prev_action[0]);
+        rest[4] = clamp_unit(prev_action[1]);
+        Ok(())
+    }
+
+    /// Builds the observation from a raw scan, the robot's pose and the goal in the world frame
+    /// (e.g. from odometry), and the previous normalised action.
+    pub fn observe(
+        &self,
+        scan: &LidarScan<'_>,
+        pose: &Pose2,
+        goal: Point2<f32>,
+        prev_action: [f32; 2],
+        out: &mut [f32],
+    ) -> Result<(), ObsError> {
+        self.observe_relative(scan, pose.to_robot_frame(goal), prev_action, out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::f32::consts::{FRAC_PI_2, PI};
+
+    fn spec4() -> ObsSpec {
+        ObsSpec {
+            beams: 4,
+            max_range: 2.0,
+            goal_distance_scale: 10.0,
+            bounds: ActionBounds::PAPER,
+        }
+    }
+
+    #[test]
+    fn binning_a_hand_computed_scan() {
+        // 8 beams at 0°, 45°, …, 315° into 4 bins centred on 0°, 90°, 180°, 270°. Bearings round
+        // half away from zero: bin 0 ← 0°, 315° (3.5 → 4 ≡ 0); bin 1 ← 45° (0.5 → 1), 90°;
+        // bin 2 ← 135°, 180°; bin 3 ← 225°, 270°.
+        let ranges = [1.0, 0.5, 1.5, 1.2, 0.8, 1.9, 0.3, 1.6];
+        let scan = LidarScan {
+            ranges: &ranges,
+            angle_min: 0.0,
+            angle_increment: PI / 4.0,
+        };
+        let mut out = [9.0; 4];
+        spec4().bin_scan(&scan, &mut out).unwrap();
+        assert_eq!(out, [1.0 / 2.0, 0.5 / 2.0, 0.8 / 2.0, 0.3 / 2.0]);
+    }
+
+    #[test]
+    fn binning_is_identity_for_one_ray_per_bin() {
+        let spec = ObsSpec::DEFAULT;
+        let ranges: [f32; 24] = core::array::from_fn(|i| 0.1 + 0.1 * i as f32);
+        let scan = LidarScan {
+            ranges: &ranges,
+            angle_min: 0.0,
+            angle_increment: TAU / 24.0,
+        };
+        let mut out = [0.0; 24];
+        spec.bin_scan(&scan, &mut out).unwrap();
+        for (o, r) in out.iter().zip(ranges) {
+            assert!((o - r / 3.5).abs() < 1e-7);
+        }
+    }
+
+    #[test]
+    fn binning_with_negative_angle_min_wraps() {
+        // A scan from −90° to +90° in 90° steps: bins 3, 0, 1; bin 2 (behind) sees nothing.
+        let ranges = [1.0, 2.0, 0.4];
+        let scan = LidarScan {
+            ranges: &ranges,
+            angle_min: -FRAC_PI_2,
+            angle_increment: FRAC_PI_2,
+        };
+        let mut out = [0.0; 4];
+        spec4().bin_scan(&scan, &mut out).unwrap();
+        assert_eq!(out, [1.0, 0.2, 0.0, 0.5]);
+    }
+
+    #[test]
+    fn every_sanitising_rule() {
+        let s = spec4();
+        assert_eq!(s.sanitize_range(f32::NAN), None);
+        assert_eq!(s.sanitize_range(-0.1), Some(0.0));
+        assert_eq!(s.sanitize_range(f32::NEG_INFINITY), Some(0.0));
+        assert_eq!(s.sanitize_range(f32::INFINITY), Some(2.0));
+        assert_eq!(s.sanitize_range(7.0), Some(2.0));
+        assert_eq!(s.sanitize_range(1.5), Some(1.5));
+        // Beams at 0°, 45°, …, 315° (bins as in the test above):
+        // bin 0 {NaN, 1.0} → 1.0 (NaN ignored); bin 1 {+inf, 7.0} → max range;
+        // bin 2 {−3.0, 1.5} → 0 (too close); bin 3 {NaN, NaN} → unknown, reads as blocked.
+        let ranges = [
+            f32::NAN,
+            f32::INFINITY,
+            7.0,
+            -3.0,
+            1.5,
+            f32::NAN,
+            f32::NAN,
+            1.0,
+        ];
+        let scan = LidarScan {
+            ranges: &ranges,
+            angle_min: 0.0,
+            angle_increment: PI / 4.0,
+        };
+        let mut out = [0.5; 4];
+        s.bin_scan(&scan, &mut out).unwrap();
+        assert_eq!(out, [0.5, 1.0, 0.0, 0.0]);
+        // non-finite bearings are ignored
+        let scan = LidarScan {
+            ranges: &[1.0, 1.0],
+            angle_min: f32::NAN,
+            angle_increment: 0.1,
+        };
+        s.bin_scan(&scan, &mut out).unwrap();
+        assert_eq!(out, [0.0; 4]);
+        // an empty scan is all unknown
+        let scan = LidarScan {
+            ranges: &[],
+            angle_min: 0.0,
+            angle_increment: 0.1,
+        };
+        s.bin_scan(&scan, &mut out).unwrap();
+        assert_eq!(out, [0.0; 4]);
+        // wrong output length
+        let mut three = [0.0; 3];
+        assert_eq!(
+            s.bin_scan(&scan, &mut three),
+            Err(ObsError::OutputLength {
+                expected: 4,
+                found: 3
+            })
+        );
+    }
+
+    #[test]
+    fn goal_features_rules() {
+        let s = spec4();
+        let [d, c, sn] = s.goal_features(Vector2::new(3.0, 4.0));
+        assert_eq!((d, c, sn), (0.5, 0.6, 0.8));
+        assert_eq!(s.goal_features(Vector2::new(30.0, 40.0))[0], 1.0);
+        assert_eq!(s.goal_features(Vector2::new(0.0, 0.0)), [0.0, 1.0, 0.0]);
+        assert_eq!(
+            s.goal_features(Vector2::new(f32::NAN, 1.0)),
+            [1.0, 1.0, 0.0]
+        );
+        assert_eq!(
+            s.goal_features(Vector2::new(1.0, f32::INFINITY)),
+            [1.0, 1.0, 0.0]
+        );
+    }
+
+    #[test]
+    fn observe_layout_and_errors() {
+        let s = spec4();
+        let ranges = [2.0, 1.0, 0.5, 4.0];
+        let scan = LidarScan {
+            ranges: &ranges,
+            angle_min: 0.0,
+            angle_increment: FRAC_PI_2,
+        };
+        let pose = Pose2::new(1.0, 1.0, FRAC_PI_2);
+        let mut out = [0.0; 9];
+        s.observe(
+            &scan,
+            &pose,
+            Point2::new(1.0, 6.0),
+            [2.0, f32::NAN],
+            &mut out,
+        )
+        .unwrap();
+        let expect = [1.0, 0.5, 0.25, 1.0, 0.5, 1.0, 0.0, 1.0, 0.0];
+        for (o, e) in out.iter().zip(expect) {
+            assert!((o - e).abs() < 1e-6, "{out:?}");
+        }
+        let mut short = [0.0; 8];
+        assert_eq!(
+            s.observe(&scan, &pose, Point2::new(0.0, 0.0), [0.0; 2], &mut short),
+            Err(ObsError::OutputLength {
+                expected: 9,
+                found: 8
+            })
+        );
+        assert_eq!(s.obs_dim(), 9);
+        assert_eq!(ObsSpec::DEFAULT.obs_dim(), 29);
+    }
+
+    #[test]
+    fn validity() {
+        assert!(ObsSpec::DEFAULT.is_valid());
+        let mut s = ObsSpec::DEFAULT;
+        s.max_range = f32::NAN;
+        assert!(!s.is_valid());
+        s = ObsSpec::DEFAULT;
+        s.beams = 0;
+        assert!(!s.is_valid());
+    }
+}

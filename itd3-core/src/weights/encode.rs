@@ -1,0 +1,115 @@
+//! Writing weight files (trainer side; needs `alloc`).
+
+use alloc::format;
+use alloc::string::String;
+use alloc::vec::Vec;
+
+use super::{
+    crc32, DType, Encoding, Header, Tensor, WeightError, WeightFile, FORMAT_VERSION, MAGIC,
+};
+use crate::math::quantize_row;
+use crate::obs::ObsSpec;
+use crate::spec::ModelSpec;
+
+/// Parameters of one dense layer as the trainer holds them.
+#[derive(Clone, Copy, Debug)]
+pub struct LayerParams<'a> {
+    /// `(out, inp)` row-major weights.
+    pub weight: &'a [f32],
+    /// `out` biases.
+    pub bias: &'a [f32],
+}
+
+/// Frames already-built tensors into a file without checking them (for tests and tools that
+/// need to craft files; [`encode`] is the checked path).
+pub fn encode_raw(header: &Header, tensors: &[Tensor<'_>]) -> Vec<u8> {
+    let payload = postcard::to_allocvec(&(header, tensors)).unwrap_or_default();
+    let mut out = Vec::with_capacity(super::FRAME_LEN + payload.len());
+    out.extend_from_slice(&MAGIC);
+    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u32).to_le_bytes());
+    out.extend_from_slice(&crc32(&payload).to_le_bytes());
+    out.extend_from_slice(&payload);
+    out
+}
+
+fn le_bytes(values: &[f32]) -> Vec<u8> {
+    values.iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+/// Encodes the inference layers of a model (in `ModelSpec::layer_name` order) as a weight file,
+/// quantising weights for [`Encoding::Int8`]; the result is decoded once as a self-check.
+pub fn encode(
+    model: &ModelSpec,
+    obs: &ObsSpec,
+    encoding: Encoding,
+    layers: &[LayerParams<'_>],
+) -> Result<Vec<u8>, WeightError> {
+    if layers.len() != model.layer_count() {
+        return Err(WeightError::LayerMismatch {
+            index: layers.len(),
+        });
+    }
+    // (name, dtype, rows, cols, bytes) for every tensor, owned until framing.
+    let mut owned: Vec<(String, DType, u32, u32, Vec<u8>)> = Vec::new();
+    for (i, p) in layers.iter().enumerate() {
+        let shape = model.layer(i);
+        if p.weight.len() != shape.out * shape.inp || p.bias.len() != shape.out {
+            return Err(WeightError::LayerMismatch { index: i });
+        }
+        let name = model.layer_name(i);
+        let (rows, cols) = (shape.out as u32, shape.inp as u32);
+        match encoding {
+            Encoding::F32 => {
+                owned.push((
+                    format!("{name}.weight"),
+                    DType::F32,
+                    rows,
+                    cols,
+                    le_bytes(p.weight),
+                ));
+            }
+            Encoding::Int8 => {
+                let mut q = alloc::vec![0i8; p.weight.len()];
+                let mut scales = Vec::with_capacity(shape.out);
+                for (row, qrow) in p.weight.chunks(shape.inp).zip(q.chunks_mut(shape.inp)) {
+                    scales.push(quantize_row(row, qrow));
+                }
+                let values = q.iter().map(|v| *v as u8).collect();
+                owned.push((format!("{name}.weight"), DType::I8, rows, cols, values));
+                owned.push((
+                    format!("{name}.scale"),
+                    DType::F32,
+                    rows,
+                    1,
+                    le_bytes(&scales),
+                ));
+            }
+        }
+        owned.push((
+            format!("{name}.bias"),
+            DType::F32,
+            rows,
+            1,
+            le_bytes(p.bias),
+        ));
+    }
+    let tensors: Vec<Tensor<'_>> = owned
+        .iter()
+        .map(|(name, dtype, rows, cols, data)| Tensor {
+            name,
+            dtype: *dtype,
+            rows: *rows,
+            cols: *cols,
+            data: super::Bytes(data),
+        })
+        .collect();
+    let header = Header {
+        model: *model,
+        obs: *obs,
+        encoding,
+    };
+    let bytes = encode_raw(&header, &tensors);
+    WeightFile::decode(&bytes)?;
+    Ok(bytes)
+}

@@ -1,0 +1,337 @@
+//! Round trips, one crafted file per error variant, and a never-panics property test.
+
+use super::*;
+use crate::spec::{Arch, Preset};
+use alloc::vec::Vec;
+use proptest::prelude::*;
+
+fn small_model(arch: Arch) -> (ModelSpec, ObsSpec) {
+    let obs = ObsSpec {
+        beams: 3,
+        ..ObsSpec::DEFAULT
+    };
+    let mut model = ModelSpec::new(arch, Preset::Compact, obs.obs_dim());
+    model.hidden = 4;
+    model.latent = 3;
+    (model, obs)
+}
+
+/// (weights, biases) of every layer.
+type Params = Vec<(Vec<f32>, Vec<f32>)>;
+
+/// Deterministic pseudo-random layer parameters for a model.
+fn params(model: &ModelSpec) -> Params {
+    let mut seed = 12345u32;
+    let mut next = move || {
+        seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        (seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5
+    };
+    (0..model.layer_count())
+        .map(|i| {
+            let s = model.layer(i);
+            let w = (0..s.out * s.inp).map(|_| next()).collect();
+            let b = (0..s.out).map(|_| next()).collect();
+            (w, b)
+        })
+        .collect()
+}
+
+fn file(arch: Arch, encoding: Encoding) -> (Vec<u8>, Params) {
+    let (model, obs) = small_model(arch);
+    let p = params(&model);
+    let layers: Vec<LayerParams<'_>> = p
+        .iter()
+        .map(|(w, b)| LayerParams { weight: w, bias: b })
+        .collect();
+    (encode(&model, &obs, encoding, &layers).unwrap(), p)
+}
+
+/// Re-frames a payload with a correct header so payload-level errors can be crafted.
+fn reframe(payload: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    out.extend_from_slice(&MAGIC);
+    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u32).to_le_bytes());
+    out.extend_from_slice(&crc32(payload).to_le_bytes());
+    out.extend_from_slice(payload);
+    out
+}
+
+/// Decodes a valid file, lets `edit` change its header and tensors, and re-encodes it.
+fn crafted<'x>(edit: impl FnOnce(&mut Header, &mut Vec<Tensor<'x>>)) -> Result<(), WeightError> {
+    let bytes: &'static [u8] =
+        alloc::boxed::Box::leak(file(Arch::Itd3, Encoding::Int8).0.into_boxed_slice());
+    let wf = WeightFile::decode(bytes).unwrap();
+    let mut header = wf.header;
+    let mut tensors: Vec<Tensor<'x>> = wf.tensors().to_vec();
+    edit(&mut header, &mut tensors);
+    WeightFile::decode(&encode_raw(&header, &tensors)).map(|_| ())
+}
+
+#[test]
+fn f32_round_trip_is_exact() {
+    for arch in [Arch::Td3, Arch::Itd3] {
+        let (bytes, p) = file(arch, Encoding::F32);
+        let wf = WeightFile::decode(&bytes).unwrap();
+        let (model, obs) = small_model(arch);
+        assert_eq!(wf.header.model, model);
+        assert_eq!(wf.header.obs, obs);
+        for (i, (w, b)) in p.iter().enumerate() {
+            let layer = wf.layer(i).unwrap();
+            assert_eq!(layer.shape, model.layer(i));
+            let LayerWeights::F32(wb) = layer.weights else {
+                panic!("f32 file gave int8 weights")
+            };
+            assert_eq!(f32_values(wb).collect::<Vec<_>>(), *w);
+            assert_eq!(f32_values(layer.bias).collect::<Vec<_>>(), *b);
+        }
+        assert!(wf.layer(model.layer_count()).is_none());
+    }
+}
+
+#[test]
+fn int8_round_trip_within_half_a_step() {
+    let (bytes, p) = file(Arch::Itd3, Encoding::Int8);
+    let wf = WeightFile::decode(&bytes).unwrap();
+    for (i, (w, _)) in p.iter().enumerate() {
+        let layer = wf.layer(i).unwrap();
+        let LayerWeights::Int8 { values, scales } = layer.weights else {
+            panic!("int8 file gave f32 weights")
+        };
+        let scales: Vec<f32> = f32_values(scales).collect();
+        for (k, (q, v)) in values.iter().zip(w).enumerate() {
+            let s = scales[k / layer.shape.inp];
+            assert!((*q as i8 as f32 * s - v).abs() <= s * 0.5 + 1e-6);
+        }
+    }
+    let (f32_bytes, _) = file(Arch::Itd3, Encoding::F32);
+    assert!(bytes.len() < f32_bytes.len());
+}
+
+#[test]
+fn decode_expecting_refuses_other_specs() {
+    let (bytes, _) = file(Arch::Itd3, Encoding::F32);
+    let (model, obs) = small_model(Arch::Itd3);
+    assert!(WeightFile::decode_expecting(&bytes, &model, &obs).is_ok());
+    let other_obs = ObsSpec {
+        max_range: 5.0,
+        ..obs
+    };
+    assert_eq!(
+        WeightFile::decode_expecting(&bytes, &model, &other_obs).unwrap_err(),
+        WeightError::ObsSpecMismatch
+    );
+    let other_model = ModelSpec { hidden: 5, ..model };
+    assert_eq!(
+        WeightFile::decode_expecting(&bytes, &other_model, &obs).unwrap_err(),
+        WeightError::ModelSpecMismatch
+    );
+}
+
+#[test]
+fn frame_errors() {
+    let (bytes, _) = file(Arch::Td3, Encoding::F32);
+    assert!(matches!(
+        WeightFile::decode(&bytes[..10]),
+        Err(WeightError::Truncated {
+            needed: 14,
+            found: 10
+        })
+    ));
+    assert!(matches!(
+        WeightFile::decode(&bytes[..bytes.len() - 1]),
+        Err(WeightError::Truncated { .. })
+    ));
+    let mut long = bytes.clone();
+    long.push(0);
+    assert_eq!(
+        WeightFile::decode(&long).unwrap_err(),
+        WeightError::TrailingBytes { extra: 1 }
+    );
+    let mut bad = bytes.clone();
+    bad[0] = b'X';
+    assert_eq!(WeightFile::decode(&bad).unwrap_err(), WeightError::BadMagic);
+    assert_eq!(
+        WeightFile::decode(b"NOPE").unwrap_err(),
+        WeightError::BadMagic
+    );
+    let mut v2 = bytes.clone();
+    v2[4] = 2;
+    assert_eq!(
+        WeightFile::decode(&v2).unwrap_err(),
+        WeightError::UnsupportedVersion { found: 2 }
+    );
+    let mut flipped = bytes.clone();
+    let last = flipped.len() - 1;
+    flipped[last] ^= 0x40;
+    assert!(matches!(
+        WeightFile::decode(&flipped),
+        Err(WeightError::CrcMismatch { .. })
+    ));
+}
+
+#[test]
+fn payload_errors() {
+    // not postcard of the format's types
+    assert!(matches!(
+        WeightFile::decode(&reframe(&[0xFF; 8])),
+        Err(WeightError::Malformed(_))
+    ));
+    // a valid payload followed by junk inside the CRC
+    let (bytes, _) = file(Arch::Td3, Encoding::F32);
+    let mut payload = bytes[FRAME_LEN..].to_vec();
+    payload.push(7);
+    assert!(matches!(
+        WeightFile::decode(&reframe(&payload)),
+        Err(WeightError::TrailingBytes { extra: 1 })
+    ));
+}
+
+#[test]
+fn spec_errors() {
+    assert_eq!(
+        crafted(|h, _| h.model.hidden = 0),
+        Err(WeightError::InvalidSpec)
+    );
+    assert_eq!(
+        crafted(|h, _| h.obs.max_range = f32::NAN),
+        Err(WeightError::InvalidSpec)
+    );
+    assert_eq!(
+        crafted(|h, _| h.model.obs_dim = 9),
+        Err(WeightError::SpecMismatch {
+            model_obs_dim: 9,
+            obs_spec_dim: 8
+        })
+    );
+    assert_eq!(
+        crafted(|h, _| h.encoding = Encoding::F32),
+        Err(WeightError::TensorCount {
+            expected: 14,
+            found: 21
+        })
+    );
+}
+
+#[test]
+fn tensor_errors() {
+    assert_eq!(
+        crafted(|_, t| {
+            t.pop();
+        }),
+        Err(WeightError::TensorCount {
+            expected: 21,
+            found: 20
+        })
+    );
+    assert_eq!(
+        crafted(|_, t| t[4].name = "encoder.l2.bias"),
+        Err(WeightError::TensorName {
+            index: 4,
+            layer: "encoder.l2"
+        })
+    );
+    assert_eq!(
+        crafted(|_, t| t[3].name = "encoder.l2weight"),
+        Err(WeightError::TensorName {
+            index: 3,
+            layer: "encoder.l2"
+        })
+    );
+    assert_eq!(
+        crafted(|_, t| t[0].dtype = DType::F32),
+        Err(WeightError::TensorDType { index: 0 })
+    );
+    assert_eq!(
+        crafted(|_, t| t[0].cols = 7),
+        Err(WeightError::TensorShape {
+            index: 0,
+            expected: (4, 8),
+            found: (4, 7)
+        })
+    );
+    assert_eq!(
+        crafted(|_, t| t[2].data = Bytes(&t[2].data.0[..4])),
+        Err(WeightError::TensorLength { index: 2 })
+    );
+    let nan = [
+        f32::NAN.to_le_bytes(),
+        1f32.to_le_bytes(),
+        1f32.to_le_bytes(),
+        1f32.to_le_bytes(),
+    ]
+    .concat();
+    assert_eq!(
+        crafted(|_, t| t[2].data = Bytes(&nan)),
+        Err(WeightError::NonFinite { index: 2 })
+    );
+    let zero = [0f32.to_le_bytes(); 4].concat();
+    assert_eq!(
+        crafted(|_, t| t[1].data = Bytes(&zero)),
+        Err(WeightError::InvalidScale { index: 1 })
+    );
+}
+
+#[test]
+fn encode_refuses_mismatched_layers() {
+    let (model, obs) = small_model(Arch::Td3);
+    let p = params(&model);
+    let mut layers: Vec<LayerParams<'_>> = p
+        .iter()
+        .map(|(w, b)| LayerParams { weight: w, bias: b })
+        .collect();
+    layers[1].bias = &p[0].1[..1];
+    assert_eq!(
+        encode(&model, &obs, Encoding::F32, &layers).unwrap_err(),
+        WeightError::LayerMismatch { index: 1 }
+    );
+    assert_eq!(
+        encode(&model, &obs, Encoding::F32, &layers[..2]).unwrap_err(),
+        WeightError::LayerMismatch { index: 2 }
+    );
+}
+
+#[test]
+fn every_error_displays() {
+    let e = WeightError::TensorShape {
+        index: 1,
+        expected: (2, 3),
+        found: (4, 5),
+    };
+    assert_eq!(
+        alloc::format!("{e}"),
+        "tensor 1 has shape 4x5, the model needs 2x3"
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(4096))]
+
+    #[test]
+    fn random_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..512)) {
+        let _ = WeightFile::decode(&bytes);
+        let _ = WeightFile::decode(&reframe(&bytes));
+    }
+
+    #[test]
+    fn mutated_files_never_panic(
+        edits in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..8),
+        cut in any::<usize>(),
+    ) {
+        let (bytes, _) = file(Arch::Itd3, Encoding::Int8);
+        let mut m = bytes.clone();
+        for (pos, val) in &edits {
+            let i = pos % m.len();
+            m[i] = *val;
+        }
+        let _ = WeightFile::decode(&m);
+        // the same mutation with a fixed-up CRC reaches the payload checks
+        let payload = &m[FRAME_LEN..];
+        if let Ok(f) = WeightFile::decode(&reframe(payload)) {
+            for i in 0..f.header.model.layer_count() {
+                prop_assert!(f.layer(i).is_some());
+            }
+        }
+        let _ = WeightFile::decode(&m[..cut % (m.len() + 1)]);
+    }
+}
