@@ -1,0 +1,46 @@
+//! The interface between the trainer and a simulator, so other simulators can be plugged in.
+
+/// How an episode ended (or that it goes on).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Outcome {
+    /// Still running.
+    Running,
+    /// The goal was reached (terminal).
+    Goal,
+    /// The robot hit something (terminal).
+    Collision,
+    /// The step limit was reached (a truncation: not terminal for the TD target).
+    Timeout,
+}
+
+/// What one step returns besides the observation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Step {
+    /// Reward for the transition.
+    pub reward: f32,
+    /// The state is terminal: the TD target must not bootstrap from it.
+    pub terminated: bool,
+    /// The episode was cut off (time limit); bootstrapping from it is still right.
+    pub truncated: bool,
+    /// Why the episode ended, or [`Outcome::Running`].
+    pub outcome: Outcome,
+}
+
+impl Step {
+    /// True if the episode is over, for either reason.
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// A continuous-control environment with actions in `[-1, 1]^act_dim`.
+pub trait Env {
+    /// Observation length.
+    fn obs_dim(&self) -> usize;
+    /// Action length.
+    fn act_dim(&self) -> usize;
+    /// Starts a new episode determined entirely by `seed`; writes the first observation.
+    fn reset(&mut self, seed: u64, obs: &mut [f32]);
+    /// Applies an action (clamped to `[-1, 1]`); writes the next observation.
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step;
+}

@@ -1,0 +1,465 @@
+//! World descriptions: the built-in default and files (TOML or JSON) users write for their own
+//! rooms, validated with errors that name the field and the problem.
+
+use std::path::Path;
+
+use itd3_core::{ActionBounds, ObsSpec};
+use nalgebra::Point2;
+use serde::{Deserialize, Serialize};
+
+use super::shapes::{Circle, Segment};
+
+/// A walled rectangular room with its lower-left corner at the origin.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Room {
+    /// Extent along x (m).
+    pub width: f32,
+    /// Extent along y (m).
+    pub height: f32,
+}
+
+/// How the circular obstacles re-placed at random every episode are drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleRule {
+    /// Obstacles per episode.
+    pub count: usize,
+    /// Smallest radius (m).
+    pub radius_min: f32,
+    /// Largest radius (m).
+    pub radius_max: f32,
+    /// Minimum free gap between an obstacle and any wall or other obstacle (m).
+    pub clearance: f32,
+}
+
+/// An axis-aligned region where starts or goals are drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Region {
+    /// Lower-left corner (m).
+    pub min: [f32; 2],
+    /// Upper-right corner (m).
+    pub max: [f32; 2],
+}
+
+/// The robot's body and velocity limits.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// Body radius (m).
+    pub radius: f32,
+    /// Control period (s).
+    pub dt: f32,
+    /// Largest linear speed (m/s): the policy's action 1.0.
+    pub max_linear: f32,
+    /// Largest turn rate (rad/s): the policy's action 1.0.
+    pub max_angular: f32,
+}
+
+/// The LiDAR.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorConfig {
+    /// Beams over 360°, one per observation bin.
+    pub beams: usize,
+    /// Range (m).
+    pub max_range: f32,
+    /// Standard deviation of additive Gaussian range noise (m); 0 for none.
+    pub noise_std: f32,
+    /// Goal distances are divided by this (m) and clipped to 1 in the observation.
+    pub goal_distance_scale: f32,
+}
+
+/// Episode limits.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeConfig {
+    /// Steps before a timeout (a truncation, not a terminal state).
+    pub max_steps: usize,
+    /// Distance from the robot's centre to the goal that counts as reached (m).
+    pub goal_tolerance: f32,
+    /// Smallest start-to-goal distance (m).
+    pub min_goal_distance: f32,
+}
+
+/// Reward weights (SPEC §2). Per step, unless the episode ends:
+/// `progress · (d_prev − d) − proximity · max(0, proximity_distance − clearance)
+///  − turn · |angular action| − step`,
+/// where `d` is the goal distance and `clearance` the LiDAR's nearest reading minus the robot
+/// radius. Reaching the goal gives `goal`, a collision gives `collision`, both terminal.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RewardConfig {
+    /// Terminal reward for reaching the goal.
+    pub goal: f32,
+    /// Terminal reward for a collision (negative).
+    pub collision: f32,
+    /// Reward per metre of progress toward the goal.
+    pub progress: f32,
+    /// Penalty per metre of intrusion into the safety margin.
+    pub proximity: f32,
+    /// Safety margin from the robot's surface to the nearest obstacle (m).
+    pub proximity_distance: f32,
+    /// Penalty per unit of normalised angular action.
+    pub turn: f32,
+    /// Cost of every step (encourages short paths).
+    pub step: f32,
+}
+
+/// A whole world: room, walls, obstacle rules, start and goal regions, robot, sensor, episode
+/// limits and reward. [`WorldConfig::default`] is the built-in world.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldConfig {
+    /// A name for reports.
+    pub name: String,
+    /// The walled room.
+    pub room: Room,
+    /// Internal wall segments (m).
+    #[serde(default)]
+    pub walls: Vec<Segment>,
+    /// Obstacles that never move.
+    #[serde(default)]
+    pub fixed_obstacles: Vec<Circle>,
+    /// Obstacles re-placed at random every episode.
+    pub obstacles: ObstacleRule,
+    /// Where the robot starts.
+    pub start: Region,
+    /// Where goals are placed.
+    pub goal: Region,
+    /// Body and limits.
+    pub robot: RobotConfig,
+    /// The LiDAR.
+    pub sensor: SensorConfig,
+    /// Episode limits.
+    pub episode: EpisodeConfig,
+    /// Reward weights.
+    pub reward: RewardConfig,
+}
+
+/// Why a world description was refused.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum WorldError {
+    /// The file could not be read.
+    #[error("cannot read world file {path}: {source}")]
+    Io {
+        /// File path.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML/JSON for a world.
+    #[error("world file {path} is not a valid world description: {message}")]
+    Parse {
+        /// File path.
+        path: String,
+        /// The parser's message (names the field).
+        message: String,
+    },
+    /// A field has an impossible value.
+    #[error("world field `{field}`: {problem}")]
+    Invalid {
+        /// Dotted path of the field, e.g. `obstacles.radius_min`.
+        field: String,
+        /// What is wrong with it.
+        problem: String,
+    },
+}
+
+/// Gap (m) beyond the robot's radius that a start or goal region must offer somewhere.
+pub(crate) const REGION_CLEARANCE: f32 = 0.05;
+
+fn invalid(field: impl Into<String>, problem: impl Into<String>) -> WorldError {
+    WorldError::Invalid {
+        field: field.into(),
+        problem: problem.into(),
+    }
+}
+
+/// Requires a finite value above `min` (strictly, or allowing equality).
+fn check(field: &str, v: f32, min: f32, allow_equal: bool) -> Result<(), WorldError> {
+    let ok = v.is_finite() && (v > min || (allow_equal && v == min));
+    if ok {
+        Ok(())
+    } else {
+        let rel = if allow_equal {
+            "at least"
+        } else {
+            "greater than"
+        };
+        Err(invalid(
+            field,
+            format!("must be a finite number {rel} {min}, got {v}"),
+        ))
+    }
+}
+
+impl Default for WorldConfig {
+    /// The built-in world: a 10 m × 10 m room, two internal walls forming corridors (the paper's
+    /// figure 5), 6 random circular obstacles, starts and goals anywhere free.
+    fn default() -> Self {
+        Self {
+            name: "default".into(),
+            room: Room {
+                width: 10.0,
+                height: 10.0,
+            },
+            walls: vec![
+                Segment::new([0.0, 3.4], [6.0, 3.4]),
+                Segment::new([4.0, 6.6], [10.0, 6.6]),
+            ],
+            fixed_obstacles: Vec::new(),
+            obstacles: ObstacleRule {
+                count: 6,
+                radius_min: 0.15,
+                radius_max: 0.4,
+                clearance: 0.6,
+            },
+            start: Region {
+                min: [0.5, 0.5],
+                max: [9.5, 9.5],
+            },
+            goal: Region {
+                min: [0.5, 0.5],
+                max: [9.5, 9.5],
+            },
+            robot: RobotConfig {
+                radius: 0.2,
+                dt: 0.1,
+                max_linear: 1.0,
+                max_angular: 1.0,
+            },
+            sensor: SensorConfig {
+                beams: 24,
+                max_range: 3.5,
+                noise_std: 0.0,
+                goal_distance_scale: 15.0,
+            },
+            episode: EpisodeConfig {
+                max_steps: 500,
+                goal_tolerance: 0.3,
+                min_goal_distance: 1.5,
+            },
+            reward: RewardConfig {
+                goal: 100.0,
+                collision: -100.0,
+                progress: 10.0,
+                proximity: 2.0,
+                proximity_distance: 0.3,
+                turn: 0.05,
+                step: 0.05,
+            },
+        }
+    }
+}
+
+impl WorldConfig {
+    /// Reads a world from a `.toml` or `.json` file and validates it.
+    pub fn from_path(path: &Path) -> Result<Self, WorldError> {
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| WorldError::Io {
+            path: shown.clone(),
+            source,
+        })?;
+        let is_json = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("json"));
+        let config: Self = if is_json {
+            serde_json::from_str(&text).map_err(|e| WorldError::Parse {
+                path: shown,
+                message: e.to_string(),
+            })?
+        } else {
+            toml::from_str(&text).map_err(|e| WorldError::Parse {
+                path: shown,
+                message: e.to_string(),
+            })?
+        };
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The world as TOML (what `from_path` reads back).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// The observation spec this world's robot produces.
+    pub fn obs_spec(&self) -> ObsSpec {
+        ObsSpec {
+            beams: self.sensor.beams,
+            max_range: self.sensor.max_range,
+            goal_distance_scale: self.sensor.goal_distance_scale,
+            bounds: ActionBounds {
+                max_linear: self.robot.max_linear,
+                max_angular: self.robot.max_angular,
+            },
+        }
+    }
+
+    /// The four walls of the room followed by the internal walls.
+    pub fn all_walls(&self) -> Vec<Segment> {
+        let (w, h) = (self.room.width, self.room.height);
+        let mut walls = vec![
+            Segment::new([0.0, 0.0], [w, 0.0]),
+            Segment::new([w, 0.0], [w, h]),
+            Segment::new([w, h], [0.0, h]),
+            Segment::new([0.0, h], [0.0, 0.0]),
+        ];
+        walls.extend_from_slice(&self.walls);
+        walls
+    }
+
+    fn inside_room(&self, p: [f32; 2]) -> bool {
+        p[0] >= 0.0 && p[1] >= 0.0 && p[0] <= self.room.width && p[1] <= self.room.height
+    }
+
+    /// Distance from `p` to the nearest wall or fixed obstacle.
+    pub(crate) fn static_clearance(&self, walls: &[Segment], p: Point2<f32>) -> f32 {
+        let w = walls.iter().map(|s| s.distance_to(p));
+        let c = self.fixed_obstacles.iter().map(|c| c.distance_to(p));
+        w.chain(c).fold(f32::INFINITY, f32::min)
+    }
+
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), WorldError> {
+        check("room.width", self.room.width, 0.0, false)?;
+        check("room.height", self.room.height, 0.0, false)?;
+        for (i, wall) in self.walls.iter().enumerate() {
+            for (end, p) in [("from", wall.from), ("to", wall.to)] {
+                if !(p.x.is_finite() && p.y.is_finite() && self.inside_room([p.x, p.y])) {
+                    return Err(invalid(
+                        format!("walls[{i}].{end}"),
+                        format!("point ({}, {}) is outside the room", p.x, p.y),
+                    ));
+                }
+            }
+        }
+        for (i, c) in self.fixed_obstacles.iter().enumerate() {
+            check(
+                &format!("fixed_obstacles[{i}].radius"),
+                c.radius,
+                0.0,
+                false,
+            )?;
+            let p = c.center;
+            let inside = p.x - c.radius >= 0.0
+                && p.y - c.radius >= 0.0
+                && p.x + c.radius <= self.room.width
+                && p.y + c.radius <= self.room.height;
+            if !inside {
+                return Err(invalid(
+                    format!("fixed_obstacles[{i}]"),
+                    format!(
+                        "obstacle at ({}, {}) with radius {} is outside the room",
+                        p.x, p.y, c.radius
+                    ),
+                ));
+            }
+        }
+        let o = &self.obstacles;
+        if o.count > 64 {
+            return Err(invalid(
+                "obstacles.count",
+                format!("at most 64, got {}", o.count),
+            ));
+        }
+        check("obstacles.radius_min", o.radius_min, 0.0, false)?;
+        check("obstacles.radius_max", o.radius_max, o.radius_min, true)?;
+        check("obstacles.clearance", o.clearance, 0.0, true)?;
+        if 2.0 * (o.radius_max + o.clearance) >= self.room.width.min(self.room.height) {
+            return Err(invalid(
+                "obstacles.radius_max",
+                "obstacles do not fit in the room",
+            ));
+        }
+        check("robot.radius", self.robot.radius, 0.0, false)?;
+        check("robot.dt", self.robot.dt, 0.0, false)?;
+        check("robot.max_linear", self.robot.max_linear, 0.0, false)?;
+        check("robot.max_angular", self.robot.max_angular, 0.0, false)?;
+        if self.sensor.beams == 0 || self.sensor.beams > 1024 {
+            return Err(invalid(
+                "sensor.beams",
+                format!("must be 1..=1024, got {}", self.sensor.beams),
+            ));
+        }
+        check("sensor.max_range", self.sensor.max_range, 0.0, false)?;
+        check("sensor.noise_std", self.sensor.noise_std, 0.0, true)?;
+        check(
+            "sensor.goal_distance_scale",
+            self.sensor.goal_distance_scale,
+            0.0,
+            false,
+        )?;
+        if self.episode.max_steps == 0 {
+            return Err(invalid("episode.max_steps", "must be at least 1"));
+        }
+        check(
+            "episode.goal_tolerance",
+            self.episode.goal_tolerance,
+            0.0,
+            false,
+        )?;
+        check(
+            "episode.min_goal_distance",
+            self.episode.min_goal_distance,
+            0.0,
+            true,
+        )?;
+        let r = &self.reward;
+        for (field, v) in [
+            ("reward.goal", r.goal),
+            ("reward.collision", r.collision),
+            ("reward.progress", r.progress),
+            ("reward.proximity", r.proximity),
+            ("reward.proximity_distance", r.proximity_distance),
+            ("reward.turn", r.turn),
+            ("reward.step", r.step),
+        ] {
+            if !v.is_finite() {
+                return Err(invalid(field, format!("must be finite, got {v}")));
+            }
+        }
+        let walls = self.all_walls();
+        for (field, region) in [("start", &self.start), ("goal", &self.goal)] {
+            self.check_region(field, region, &walls)?;
+        }
+        Ok(())
+    }
+
+    /// A region must lie in the room, be non-empty, and hold a point where the robot fits.
+    fn check_region(
+        &self,
+        field: &str,
+        region: &Region,
+        walls: &[Segment],
+    ) -> Result<(), WorldError> {
+        let (lo, hi) = (region.min, region.max);
+        let finite = lo.iter().chain(hi.iter()).all(|v| v.is_finite());
+        if !finite || lo[0] > hi[0] || lo[1] > hi[1] {
+            return Err(invalid(
+                format!("{field}.min"),
+                "must be finite and below-left of max",
+            ));
+        }
+        if !self.inside_room(lo) || !self.inside_room(hi) {
+            return Err(invalid(field, "region reaches outside the room"));
+        }
+        const GRID: usize = 40;
+        let need = self.robot.radius + REGION_CLEARANCE;
+        let free = (0..=GRID).any(|i| {
+            (0..=GRID).any(|j| {
+                let x = lo[0] + (hi[0] - lo[0]) * i as f32 / GRID as f32;
+                let y = lo[1] + (hi[1] - lo[1]) * j as f32 / GRID as f32;
+                self.static_clearance(walls, Point2::new(x, y)) > need
+            })
+        });
+        if free {
+            Ok(())
+        } else {
+            Err(invalid(field, "region has no free space for the robot"))
+        }
+    }
+}

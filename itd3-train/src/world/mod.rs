@@ -1,0 +1,356 @@
+//! The built-in navigation world: a differential-drive robot with a 360° LiDAR in a walled room
+//! with internal walls and random circular obstacles (SPEC §2).
+
+mod config;
+mod shapes;
+
+pub use config::{
+    EpisodeConfig, ObstacleRule, Region, RewardConfig, RobotConfig, Room, SensorConfig,
+    WorldConfig, WorldError,
+};
+pub use shapes::{Circle, Segment};
+
+use std::f32::consts::PI;
+
+use itd3_core::action::clamp_unit;
+use itd3_core::{LidarScan, ObsSpec, Pose2};
+use nalgebra::{Point2, Vector2};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::env::{Env, Outcome, Step};
+
+/// Extra gap (m) between the robot's body and anything at its start pose.
+const START_CLEARANCE: f32 = 0.25;
+/// Extra gap (m) between the robot's body and anything at the goal.
+const GOAL_CLEARANCE: f32 = 0.1;
+/// Layout attempts before falling back to a room without random obstacles.
+const LAYOUT_TRIES: usize = 64;
+/// Samples per start or goal draw.
+const POINT_TRIES: usize = 1000;
+
+/// Unicycle kinematics integrated exactly over `dt` (an arc for `ω ≠ 0`).
+pub fn integrate(pose: Pose2, linear: f32, angular: f32, dt: f32) -> Pose2 {
+    let th = pose.heading;
+    let th1 = th + angular * dt;
+    let (dx, dy) = if angular.abs() > 1e-6 {
+        let r = linear / angular;
+        (r * (th1.sin() - th.sin()), -r * (th1.cos() - th.cos()))
+    } else {
+        (linear * dt * th.cos(), linear * dt * th.sin())
+    };
+    Pose2::new(
+        pose.position.x + dx,
+        pose.position.y + dy,
+        itd3_core::geometry::wrap_angle(th1),
+    )
+}
+
+/// The built-in world as an [`Env`].
+#[derive(Clone, Debug)]
+pub struct NavWorld {
+    config: WorldConfig,
+    obs_spec: ObsSpec,
+    /// Room walls then internal walls.
+    walls: Vec<Segment>,
+    /// Fixed obstacles then this episode's random ones.
+    obstacles: Vec<Circle>,
+    /// Beam directions in the robot frame, one per observation bin.
+    beam_dirs: Vec<Vector2<f32>>,
+    /// Raw ranges of the latest scan (m).
+    ranges: Vec<f32>,
+    pose: Pose2,
+    goal: Point2<f32>,
+    prev_action: [f32; 2],
+    prev_distance: f32,
+    steps: usize,
+    rng: StdRng,
+}
+
+impl NavWorld {
+    /// A world from a validated configuration.
+    pub fn new(config: WorldConfig) -> Result<Self, WorldError> {
+        config.validate()?;
+        let obs_spec = config.obs_spec();
+        let beam_dirs = (0..obs_spec.beams)
+            .map(|i| {
+                let a = obs_spec.bin_bearing(i);
+                Vector2::new(a.cos(), a.sin())
+            })
+            .collect();
+        Ok(Self {
+            walls: config.all_walls(),
+            obstacles: config.fixed_obstacles.clone(),
+            ranges: vec![0.0; obs_spec.beams],
+            beam_dirs,
+            obs_spec,
+            pose: Pose2::new(0.0, 0.0, 0.0),
+            goal: Point2::new(0.0, 0.0),
+            prev_action: [0.0; 2],
+            prev_distance: 0.0,
+            steps: 0,
+            rng: StdRng::seed_from_u64(0),
+            config,
+        })
+    }
+
+    /// The built-in default world.
+    pub fn default_world() -> Self {
+        Self::new(WorldConfig::default()).expect("the default world is valid")
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &WorldConfig {
+        &self.config
+    }
+
+    /// The observation spec of this world's robot.
+    pub fn obs_spec(&self) -> &ObsSpec {
+        &self.obs_spec
+    }
+
+    /// The robot's pose.
+    pub fn pose(&self) -> Pose2 {
+        self.pose
+    }
+
+    /// The current goal.
+    pub fn goal(&self) -> Point2<f32> {
+        self.goal
+    }
+
+    /// Every wall, the room's included.
+    pub fn walls(&self) -> &[Segment] {
+        &self.walls
+    }
+
+    /// This episode's obstacles (fixed and random).
+    pub fn obstacles(&self) -> &[Circle] {
+        &self.obstacles
+    }
+
+    /// Raw ranges of the latest scan, one per beam (m).
+    pub fn ranges(&self) -> &[f32] {
+        &self.ranges
+    }
+
+    /// Steps taken this episode.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Places the robot and goal by hand (tests, scripted scenes); clears the step count.
+    pub fn set_scene(&mut self, pose: Pose2, goal: Point2<f32>, obs: &mut [f32]) {
+        self.pose = pose;
+        self.goal = goal;
+        self.prev_action = [0.0; 2];
+        self.steps = 0;
+        self.prev_distance = (goal - pose.position).norm();
+        self.observe(obs);
+    }
+
+    /// Replaces this episode's random obstacles (tests, scripted scenes).
+    pub fn set_obstacles(&mut self, obstacles: &[Circle]) {
+        self.obstacles.clear();
+        self.obstacles
+            .extend_from_slice(&self.config.fixed_obstacles);
+        self.obstacles.extend_from_slice(obstacles);
+    }
+
+    /// Distance along a world-frame unit ray to the nearest shape (∞ if none).
+    pub fn cast(&self, origin: Point2<f32>, dir: Vector2<f32>) -> f32 {
+        let mut best = f32::INFINITY;
+        for w in &self.walls {
+            if let Some(t) = w.ray_hit(origin, dir) {
+                best = best.min(t);
+            }
+        }
+        for c in &self.obstacles {
+            if let Some(t) = c.ray_hit(origin, dir) {
+                best = best.min(t);
+            }
+        }
+        best
+    }
+
+    /// Distance from a point to the nearest wall or obstacle surface.
+    pub fn clearance(&self, p: Point2<f32>) -> f32 {
+        let w = self.walls.iter().map(|s| s.distance_to(p));
+        let c = self.obstacles.iter().map(|c| c.distance_to(p));
+        w.chain(c).fold(f32::INFINITY, f32::min)
+    }
+
+    /// True if the robot's disc at `p` touches a wall or an obstacle.
+    pub fn collides(&self, p: Point2<f32>) -> bool {
+        self.clearance(p) <= self.config.robot.radius
+    }
+
+    /// Casts every beam from the current pose, adds noise, and writes the observation.
+    fn observe(&mut self, obs: &mut [f32]) {
+        let (s, c) = self.pose.heading.sin_cos();
+        let origin = self.pose.position;
+        let noise = self.config.sensor.noise_std;
+        for (k, d) in self.beam_dirs.iter().enumerate() {
+            let dir = Vector2::new(c * d.x - s * d.y, s * d.x + c * d.y);
+            let mut r = self.cast(origin, dir);
+            if noise > 0.0 && r.is_finite() {
+                let n: f32 = StandardNormal.sample(&mut self.rng);
+                r += noise * n;
+            }
+            self.ranges[k] = r;
+        }
+        let scan = LidarScan {
+            ranges: &self.ranges,
+            angle_min: 0.0,
+            angle_increment: 2.0 * PI / self.obs_spec.beams as f32,
+        };
+        self.obs_spec
+            .observe(&scan, &self.pose, self.goal, self.prev_action, obs)
+            .expect("observation buffer has obs_dim floats");
+    }
+
+    fn sample_in(rng: &mut StdRng, region: &Region) -> Point2<f32> {
+        let x = rng.random_range(region.min[0]..=region.max[0]);
+        let y = rng.random_range(region.min[1]..=region.max[1]);
+        Point2::new(x, y)
+    }
+
+    /// Draws a point of `region` with more than `gap` clearance that `accept`s, if one turns up.
+    fn draw_free(
+        &mut self,
+        region: &Region,
+        gap: f32,
+        accept: impl Fn(Point2<f32>) -> bool,
+    ) -> Option<Point2<f32>> {
+        for _ in 0..POINT_TRIES {
+            let p = Self::sample_in(&mut self.rng, region);
+            if self.clearance(p) > gap && accept(p) {
+                return Some(p);
+            }
+        }
+        None
+    }
+
+    /// Draws obstacles, start and goal; false if this attempt found no valid layout. A
+    /// `relaxed` attempt places no random obstacles and drops the extra clearances and the
+    /// minimum goal distance, down to what [`WorldConfig::validate`] guarantees exists.
+    fn try_layout(&mut self, relaxed: bool) -> bool {
+        let with_obstacles = !relaxed;
+        let cfg = &self.config;
+        let rule = cfg.obstacles;
+        self.obstacles.clear();
+        self.obstacles.extend_from_slice(&cfg.fixed_obstacles);
+        let room = Region {
+            min: [0.0, 0.0],
+            max: [cfg.room.width, cfg.room.height],
+        };
+        if with_obstacles {
+            for _ in 0..rule.count {
+                for _ in 0..200 {
+                    let r = self.rng.random_range(rule.radius_min..=rule.radius_max);
+                    let p = Self::sample_in(&mut self.rng, &room);
+                    let gap_walls = self
+                        .walls
+                        .iter()
+                        .all(|w| w.distance_to(p) >= r + rule.clearance);
+                    let gap_others = self
+                        .obstacles
+                        .iter()
+                        .all(|o| o.distance_to(p) >= r + rule.clearance);
+                    if gap_walls && gap_others {
+                        self.obstacles.push(Circle {
+                            center: p,
+                            radius: r,
+                        });
+                        break;
+                    }
+                }
+            }
+        }
+        let body = cfg.robot.radius;
+        let (start_region, goal_region) = (cfg.start, cfg.goal);
+        let (start_gap, goal_gap, min_goal) = if relaxed {
+            (config::REGION_CLEARANCE, config::REGION_CLEARANCE, 0.0)
+        } else {
+            (
+                START_CLEARANCE,
+                GOAL_CLEARANCE,
+                cfg.episode.min_goal_distance,
+            )
+        };
+        let Some(start) = self.draw_free(&start_region, body + start_gap, |_| true) else {
+            return false;
+        };
+        let Some(goal) = self.draw_free(&goal_region, body + goal_gap, |p| {
+            (p - start).norm() >= min_goal
+        }) else {
+            return false;
+        };
+        let heading = self.rng.random_range(-PI..PI);
+        self.pose = Pose2::new(start.x, start.y, heading);
+        self.goal = goal;
+        true
+    }
+}
+
+impl Env for NavWorld {
+    fn obs_dim(&self) -> usize {
+        self.obs_spec.obs_dim()
+    }
+
+    fn act_dim(&self) -> usize {
+        2
+    }
+
+    fn reset(&mut self, seed: u64, obs: &mut [f32]) {
+        self.rng = StdRng::seed_from_u64(seed);
+        // A validated world always has free space, so the relaxed attempts succeed unless the
+        // free space is a sliver the sampler keeps missing; then the last pose drawn stays.
+        let _placed = (0..LAYOUT_TRIES).any(|_| self.try_layout(false))
+            || (0..LAYOUT_TRIES).any(|_| self.try_layout(true));
+        let (pose, goal) = (self.pose, self.goal);
+        self.set_scene(pose, goal, obs);
+    }
+
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
+        let a = [clamp_unit(action[0]), clamp_unit(action[1])];
+        let robot = self.config.robot;
+        let v = self.obs_spec.bounds.scale(a);
+        self.pose = integrate(self.pose, v.linear, v.angular, robot.dt);
+        self.prev_action = a;
+        self.steps += 1;
+        self.observe(obs);
+
+        let rw = self.config.reward;
+        let distance = (self.goal - self.pose.position).norm();
+        let (reward, outcome) = if self.collides(self.pose.position) {
+            (rw.collision, Outcome::Collision)
+        } else if distance <= self.config.episode.goal_tolerance {
+            (rw.goal, Outcome::Goal)
+        } else {
+            let nearest = self.ranges.iter().fold(f32::INFINITY, |m, r| m.min(*r));
+            let clearance = nearest - robot.radius;
+            let r = rw.progress * (self.prev_distance - distance)
+                - rw.proximity * (rw.proximity_distance - clearance).max(0.0)
+                - rw.turn * a[1].abs()
+                - rw.step;
+            let outcome = if self.steps >= self.config.episode.max_steps {
+                Outcome::Timeout
+            } else {
+                Outcome::Running
+            };
+            (r, outcome)
+        };
+        self.prev_distance = distance;
+        Step {
+            reward,
+            terminated: matches!(outcome, Outcome::Goal | Outcome::Collision),
+            truncated: outcome == Outcome::Timeout,
+            outcome,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

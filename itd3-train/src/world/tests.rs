@@ -1,0 +1,356 @@
+use super::*;
+use std::f32::consts::FRAC_PI_2;
+use std::path::PathBuf;
+
+fn empty_room() -> WorldConfig {
+    let mut c = WorldConfig::default();
+    c.walls.clear();
+    c.obstacles.count = 0;
+    c
+}
+
+fn buf(w: &NavWorld) -> Vec<f32> {
+    vec![0.0; w.obs_dim()]
+}
+
+#[test]
+fn kinematics_match_the_closed_form_arc() {
+    // v = 1, ω = 1 for π/2 s: a quarter circle of radius 1 from (0, 0) heading +x.
+    let p = integrate(Pose2::new(0.0, 0.0, 0.0), 1.0, 1.0, FRAC_PI_2);
+    assert!((p.position.x - 1.0).abs() < 1e-6 && (p.position.y - 1.0).abs() < 1e-6);
+    assert!((p.heading - FRAC_PI_2).abs() < 1e-6);
+    // composed small steps land on the same arc
+    let mut q = Pose2::new(0.0, 0.0, 0.0);
+    for _ in 0..100 {
+        q = integrate(q, 1.0, 1.0, FRAC_PI_2 / 100.0);
+    }
+    assert!((q.position - p.position).norm() < 1e-5);
+    // straight line and turning on the spot
+    let s = integrate(Pose2::new(1.0, 2.0, FRAC_PI_2), 0.5, 0.0, 0.1);
+    assert!((s.position.x - 1.0).abs() < 1e-7 && (s.position.y - 2.05).abs() < 1e-6);
+    let t = integrate(Pose2::new(1.0, 2.0, 0.0), 0.0, -1.0, 0.1);
+    assert_eq!(t.position, Point2::new(1.0, 2.0));
+    assert!((t.heading + 0.1).abs() < 1e-7);
+}
+
+#[test]
+fn ray_cast_takes_the_nearest_of_several_shapes() {
+    let mut w = NavWorld::new(empty_room()).unwrap();
+    w.set_obstacles(&[
+        Circle {
+            center: Point2::new(4.0, 5.0),
+            radius: 0.5,
+        },
+        Circle {
+            center: Point2::new(6.0, 5.0),
+            radius: 0.5,
+        },
+        Circle {
+            center: Point2::new(2.0, 7.0),
+            radius: 0.5,
+        },
+    ]);
+    let o = Point2::new(2.0, 5.0);
+    assert!((w.cast(o, Vector2::new(1.0, 0.0)) - 1.5).abs() < 1e-5);
+    assert!((w.cast(o, Vector2::new(-1.0, 0.0)) - 2.0).abs() < 1e-5); // room wall x = 0
+    assert!((w.cast(o, Vector2::new(0.0, 1.0)) - 1.5).abs() < 1e-5);
+    assert!((w.cast(o, Vector2::new(0.0, -1.0)) - 5.0).abs() < 1e-5);
+    // the observation sees the same, truncated to 3.5 m and normalised
+    let mut obs = buf(&w);
+    w.set_scene(Pose2::new(2.0, 5.0, 0.0), Point2::new(8.0, 8.0), &mut obs);
+    assert!((obs[0] - 1.5 / 3.5).abs() < 1e-6); // ahead
+    assert!((obs[6] - 1.5 / 3.5).abs() < 1e-6); // left (90°)
+    assert!((obs[12] - 2.0 / 3.5).abs() < 1e-6); // behind
+    assert_eq!(obs[18], 1.0); // right: 5 m, beyond range
+}
+
+#[test]
+fn collision_at_contact() {
+    let w = NavWorld::new(empty_room()).unwrap();
+    // 0.2 m radius robot 0.2 m from the wall x = 0
+    assert!(w.collides(Point2::new(0.2, 5.0)));
+    assert!(!w.collides(Point2::new(0.201, 5.0)));
+    let mut w = w;
+    w.set_obstacles(&[Circle {
+        center: Point2::new(5.0, 5.0),
+        radius: 0.3,
+    }]);
+    assert!(w.collides(Point2::new(5.5, 5.0)));
+    assert!(!w.collides(Point2::new(5.501, 5.0)));
+}
+
+#[test]
+fn driving_into_a_wall_collides_and_is_terminal() {
+    let mut w = NavWorld::new(empty_room()).unwrap();
+    let mut obs = buf(&w);
+    w.set_scene(Pose2::new(1.0, 5.0, PI), Point2::new(8.0, 5.0), &mut obs);
+    let mut last = None;
+    for _ in 0..20 {
+        let s = w.step(&[1.0, 0.0], &mut obs);
+        if s.done() {
+            last = Some(s);
+            break;
+        }
+    }
+    let s = last.expect("robot should have hit the wall");
+    assert_eq!(s.outcome, Outcome::Collision);
+    assert!(s.terminated && !s.truncated);
+    assert_eq!(s.reward, -100.0);
+    assert_eq!(w.steps(), 8); // 0.8 m to contact at 0.1 m per step
+}
+
+#[test]
+fn a_go_to_goal_law_reaches_the_goal_in_an_empty_room() {
+    let mut w = NavWorld::new(empty_room()).unwrap();
+    let mut obs = buf(&w);
+    let spec = *w.obs_spec();
+    for seed in 0..20 {
+        w.reset(seed, &mut obs);
+        let mut outcome = Outcome::Running;
+        let mut total = 0.0;
+        while outcome == Outcome::Running {
+            let (c, s) = (obs[spec.beams + 1], obs[spec.beams + 2]);
+            let bearing = s.atan2(c);
+            let action = [c.max(0.0), (2.0 * bearing).clamp(-1.0, 1.0)];
+            let step = w.step(&action, &mut obs);
+            total += step.reward;
+            outcome = step.outcome;
+        }
+        assert_eq!(outcome, Outcome::Goal, "seed {seed}");
+        assert!(total > 100.0, "seed {seed}: return {total}");
+    }
+}
+
+#[test]
+fn timeout_is_a_truncation() {
+    let mut c = empty_room();
+    c.episode.max_steps = 5;
+    let mut w = NavWorld::new(c).unwrap();
+    let mut obs = buf(&w);
+    w.reset(3, &mut obs);
+    for i in 1..=5 {
+        let s = w.step(&[0.0, 0.0], &mut obs);
+        assert_eq!(s.truncated, i == 5);
+        assert!(!s.terminated);
+    }
+}
+
+#[test]
+fn same_seed_same_episode_bit_for_bit() {
+    let mut c = WorldConfig::default();
+    c.sensor.noise_std = 0.02;
+    let (mut a, mut b) = (NavWorld::new(c.clone()).unwrap(), NavWorld::new(c).unwrap());
+    let (mut oa, mut ob) = (buf(&a), buf(&b));
+    a.reset(42, &mut oa);
+    b.reset(7, &mut ob);
+    b.reset(42, &mut ob);
+    assert_eq!(a.obstacles(), b.obstacles());
+    assert_eq!(a.obstacles().len(), 6);
+    assert_eq!(oa, ob);
+    for k in 0..50 {
+        let act = [
+            ((k * 7) % 11) as f32 / 11.0,
+            ((k * 5) % 7) as f32 / 7.0 - 0.5,
+        ];
+        let (sa, sb) = (a.step(&act, &mut oa), b.step(&act, &mut ob));
+        assert_eq!(sa, sb);
+        assert_eq!(
+            oa.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+            ob.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        );
+        if sa.done() {
+            break;
+        }
+    }
+    let mut c = buf(&a);
+    a.reset(43, &mut c);
+    assert_ne!(a.obstacles(), b.obstacles());
+}
+
+#[test]
+fn default_layouts_respect_clearances() {
+    let mut w = NavWorld::default_world();
+    let mut obs = buf(&w);
+    for seed in 0..200 {
+        w.reset(seed, &mut obs);
+        let start = w.pose().position;
+        assert!(
+            w.clearance(start) > 0.2 + START_CLEARANCE - 1e-4,
+            "seed {seed}"
+        );
+        assert!(w.clearance(w.goal()) > 0.2 + GOAL_CLEARANCE - 1e-4);
+        assert!((w.goal() - start).norm() >= 1.5);
+        assert!(obs.iter().all(|v| v.is_finite()));
+    }
+}
+
+fn worlds_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("worlds")
+}
+
+#[test]
+fn example_worlds_load_and_default_file_is_the_built_in_world() {
+    let mut n = 0;
+    for entry in std::fs::read_dir(worlds_dir()).unwrap() {
+        let path = entry.unwrap().path();
+        let cfg = WorldConfig::from_path(&path).unwrap_or_else(|e| panic!("{e}"));
+        let mut w = NavWorld::new(cfg).unwrap();
+        let mut obs = buf(&w);
+        w.reset(1, &mut obs);
+        n += 1;
+    }
+    assert!(n >= 3);
+    let default = WorldConfig::from_path(&worlds_dir().join("default.toml")).unwrap();
+    assert_eq!(default, WorldConfig::default());
+    // TOML round trip
+    let back: WorldConfig = toml::from_str(&WorldConfig::default().to_toml()).unwrap();
+    assert_eq!(back, WorldConfig::default());
+}
+
+fn err_of(edit: impl FnOnce(&mut WorldConfig)) -> String {
+    let mut c = WorldConfig::default();
+    edit(&mut c);
+    c.validate()
+        .expect_err("edit should make the world invalid")
+        .to_string()
+}
+
+#[test]
+fn every_world_file_error_names_the_field() {
+    let cases: Vec<(String, &str)> = vec![
+        (err_of(|c| c.room.width = -1.0), "room.width"),
+        (err_of(|c| c.room.height = f32::NAN), "room.height"),
+        (
+            err_of(|c| c.walls.push(Segment::new([1.0, 1.0], [11.0, 1.0]))),
+            "walls[2].to",
+        ),
+        (
+            err_of(|c| {
+                c.fixed_obstacles.push(Circle {
+                    center: Point2::new(9.9, 5.0),
+                    radius: 0.5,
+                })
+            }),
+            "fixed_obstacles[0]",
+        ),
+        (
+            err_of(|c| {
+                c.fixed_obstacles.push(Circle {
+                    center: Point2::new(5.0, 5.0),
+                    radius: -0.5,
+                })
+            }),
+            "fixed_obstacles[0].radius",
+        ),
+        (
+            err_of(|c| c.obstacles.radius_min = -0.1),
+            "obstacles.radius_min",
+        ),
+        (
+            err_of(|c| c.obstacles.radius_max = 0.1),
+            "obstacles.radius_max",
+        ),
+        (
+            err_of(|c| c.obstacles.radius_max = 6.0),
+            "obstacles.radius_max",
+        ),
+        (err_of(|c| c.obstacles.count = 1000), "obstacles.count"),
+        (
+            err_of(|c| c.obstacles.clearance = -1.0),
+            "obstacles.clearance",
+        ),
+        (err_of(|c| c.robot.radius = 0.0), "robot.radius"),
+        (err_of(|c| c.robot.dt = 0.0), "robot.dt"),
+        (
+            err_of(|c| c.robot.max_linear = f32::INFINITY),
+            "robot.max_linear",
+        ),
+        (err_of(|c| c.robot.max_angular = -1.0), "robot.max_angular"),
+        (err_of(|c| c.sensor.beams = 0), "sensor.beams"),
+        (err_of(|c| c.sensor.max_range = 0.0), "sensor.max_range"),
+        (err_of(|c| c.sensor.noise_std = -0.1), "sensor.noise_std"),
+        (
+            err_of(|c| c.sensor.goal_distance_scale = 0.0),
+            "sensor.goal_distance_scale",
+        ),
+        (err_of(|c| c.episode.max_steps = 0), "episode.max_steps"),
+        (
+            err_of(|c| c.episode.goal_tolerance = 0.0),
+            "episode.goal_tolerance",
+        ),
+        (
+            err_of(|c| c.episode.min_goal_distance = -1.0),
+            "episode.min_goal_distance",
+        ),
+        (err_of(|c| c.reward.goal = f32::NAN), "reward.goal"),
+        (err_of(|c| c.start.min = [9.8, 5.0]), "start.min"),
+        (err_of(|c| c.goal.max = [12.0, 9.0]), "goal"),
+        (
+            err_of(|c| {
+                c.goal = Region {
+                    min: [0.0, 0.0],
+                    max: [0.1, 0.1],
+                };
+            }),
+            "goal",
+        ),
+    ];
+    for (msg, field) in cases {
+        assert!(
+            msg.contains(&format!("`{field}`")),
+            "{msg} should name {field}"
+        );
+    }
+    let no_space = err_of(|c| {
+        c.goal = Region {
+            min: [0.0, 0.0],
+            max: [0.1, 0.1],
+        }
+    });
+    assert!(no_space.contains("no free space"), "{no_space}");
+    let outside = err_of(|c| {
+        c.fixed_obstacles.push(Circle {
+            center: Point2::new(9.9, 5.0),
+            radius: 0.5,
+        })
+    });
+    assert!(outside.contains("outside the room"), "{outside}");
+}
+
+#[test]
+fn parse_errors_name_the_file_and_field() {
+    let dir = std::env::temp_dir().join(format!("itd3-world-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let typo = dir.join("typo.toml");
+    std::fs::write(
+        &typo,
+        WorldConfig::default()
+            .to_toml()
+            .replace("radius_min", "radius_mni"),
+    )
+    .unwrap();
+    let e = WorldConfig::from_path(&typo).unwrap_err().to_string();
+    assert!(e.contains("typo.toml") && e.contains("radius_mni"), "{e}");
+    let json = dir.join("bad.json");
+    std::fs::write(&json, r#"{"name": 3}"#).unwrap();
+    let e = WorldConfig::from_path(&json).unwrap_err().to_string();
+    assert!(e.contains("bad.json") && e.contains("invalid type"), "{e}");
+    let e = WorldConfig::from_path(&dir.join("missing.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("cannot read") && e.contains("missing.toml"),
+        "{e}"
+    );
+    let bad_value = dir.join("neg.toml");
+    std::fs::write(
+        &bad_value,
+        WorldConfig::default()
+            .to_toml()
+            .replace("radius = 0.2", "radius = -0.2"),
+    )
+    .unwrap();
+    let e = WorldConfig::from_path(&bad_value).unwrap_err().to_string();
+    assert!(e.contains("`robot.radius`"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
