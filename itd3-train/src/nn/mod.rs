@@ -1,0 +1,141 @@
+//! Neural-network building blocks with explicit forward and backward passes (llm.c style).
+//!
+//! Conventions, shared by every layer:
+//! - a batch of activations is a column-major `(B, F)` matrix stored in a flat slice: feature
+//!   `j` of all `B` samples is the contiguous run `x[j·B .. (j+1)·B]`, so concatenating or
+//!   splitting features is slicing, never copying;
+//! - weights are stored row-major `(OUT, IN)` inside one flat parameter buffer per network,
+//!   followed by the bias `(OUT)`; the same layout holds the gradients, so Adam and the soft
+//!   target update are single loops;
+//! - `forward` writes its output; `backward` *adds* into the input gradient and the parameter
+//!   gradients, which the caller zeroes once per step.
+
+mod activation;
+mod avg_l1;
+mod linear;
+mod loss;
+mod mlp;
+mod params;
+
+#[cfg(test)]
+pub(crate) mod gradcheck;
+
+pub use activation::{relu_backward, relu_forward, tanh_backward, tanh_forward};
+pub use avg_l1::AvgL1Norm;
+pub use linear::Linear;
+pub use loss::{mse_backward, mse_forward};
+pub use mlp::{Mlp, MlpTape, OutputActivation};
+pub use params::ParamLayout;
+
+use faer::{MatMut, MatRef};
+
+/// The floating-point types the layers run in: f32 for training, f64 for gradient checks.
+pub trait Real:
+    faer::traits::ComplexField<Real = Self>
+    + Copy
+    + Default
+    + PartialOrd
+    + Send
+    + Sync
+    + std::fmt::Debug
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::ops::Neg<Output = Self>
+    + std::ops::AddAssign
+    + std::ops::SubAssign
+    + std::ops::MulAssign
+    + 'static
+{
+    /// Zero.
+    const ZERO: Self;
+    /// One.
+    const ONE: Self;
+    /// Conversion from f64 (rounding for f32).
+    fn of(x: f64) -> Self;
+    /// Conversion to f64.
+    fn to_f64(self) -> f64;
+    /// Hyperbolic tangent (libm, as the runtime computes it).
+    fn tanh(self) -> Self;
+    /// Absolute value.
+    fn abs(self) -> Self;
+    /// Square root.
+    fn sqrt(self) -> Self;
+    /// Exponential.
+    fn exp(self) -> Self;
+    /// The larger of two values.
+    fn max(self, other: Self) -> Self;
+    /// The smaller of two values.
+    fn min(self, other: Self) -> Self;
+}
+
+impl Real for f32 {
+    const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
+    fn of(x: f64) -> Self {
+        x as f32
+    }
+    fn to_f64(self) -> f64 {
+        self as f64
+    }
+    fn tanh(self) -> Self {
+        itd3_core::math::tanh(self)
+    }
+    fn abs(self) -> Self {
+        f32::abs(self)
+    }
+    fn sqrt(self) -> Self {
+        f32::sqrt(self)
+    }
+    fn exp(self) -> Self {
+        f32::exp(self)
+    }
+    fn max(self, other: Self) -> Self {
+        f32::max(self, other)
+    }
+    fn min(self, other: Self) -> Self {
+        f32::min(self, other)
+    }
+}
+
+impl Real for f64 {
+    const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
+    fn of(x: f64) -> Self {
+        x
+    }
+    fn to_f64(self) -> f64 {
+        self
+    }
+    fn tanh(self) -> Self {
+        f64::tanh(self)
+    }
+    fn abs(self) -> Self {
+        f64::abs(self)
+    }
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
+    fn exp(self) -> Self {
+        f64::exp(self)
+    }
+    fn max(self, other: Self) -> Self {
+        f64::max(self, other)
+    }
+    fn min(self, other: Self) -> Self {
+        f64::min(self, other)
+    }
+}
+
+/// A column-major `(rows, cols)` view of a flat slice.
+#[inline]
+pub fn view<T: Real>(x: &[T], rows: usize, cols: usize) -> MatRef<'_, T> {
+    MatRef::from_column_major_slice(&x[..rows * cols], rows, cols)
+}
+
+/// A mutable column-major `(rows, cols)` view of a flat slice.
+#[inline]
+pub fn view_mut<T: Real>(x: &mut [T], rows: usize, cols: usize) -> MatMut<'_, T> {
+    MatMut::from_column_major_slice_mut(&mut x[..rows * cols], rows, cols)
+}
