@@ -3,7 +3,15 @@
 //! command line.
 #![warn(missing_docs)]
 
+pub mod adam;
+pub mod agent;
 pub mod env;
+pub mod eval;
 pub mod nn;
+pub mod pendulum;
 pub mod render;
+pub mod replay;
+pub mod seeds;
+pub mod td3;
+pub mod train;
 pub mod world;

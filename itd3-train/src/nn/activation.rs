@@ -2,21 +2,18 @@
 
 use super::Real;
 
-/// `y = max(x, 0)` in place.
+/// `y = max(x, 0)` in place (NaN becomes 0). Branch-free, so it vectorises: the signs of
+/// pre-activations are random and a branch would mispredict half the time.
 pub fn relu_forward<T: Real>(x: &mut [T]) {
     for v in x {
-        if !(*v > T::ZERO) {
-            *v = T::ZERO;
-        }
+        *v = v.max(T::ZERO);
     }
 }
 
-/// `dy ← dy ⊙ [y > 0]` in place, given the ReLU's output `y`.
+/// `dy ← dy ⊙ [y > 0]` in place, given the ReLU's output `y` (branch-free).
 pub fn relu_backward<T: Real>(y: &[T], dy: &mut [T]) {
     for (d, &v) in dy.iter_mut().zip(y) {
-        if !(v > T::ZERO) {
-            *d = T::ZERO;
-        }
+        *d = if v > T::ZERO { *d } else { T::ZERO };
     }
 }
 

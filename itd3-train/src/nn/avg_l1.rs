@@ -48,7 +48,7 @@ impl AvgL1Norm {
             }
         }
         for (acc, &d) in s.iter_mut().zip(den) {
-            if !(d > eps) {
+            if d <= eps {
                 *acc = T::ZERO;
             }
         }
@@ -103,7 +103,9 @@ mod tests {
     fn f32_matches_the_runtime_bit_for_bit() {
         let rows = 3;
         let f = 11;
-        let x: Vec<f32> = (0..rows * f).map(|i| ((i * 37 % 19) as f32 - 9.0) * 0.37).collect();
+        let x: Vec<f32> = (0..rows * f)
+            .map(|i| ((i * 37 % 19) as f32 - 9.0) * 0.37)
+            .collect();
         let mut y = x.clone();
         let mut den = vec![0.0; rows];
         AvgL1Norm::forward(&mut y, rows, &mut den);

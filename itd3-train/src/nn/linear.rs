@@ -5,6 +5,20 @@ use faer::{Accum, Par};
 
 use super::{view, view_mut, Real};
 
+/// Multiply-accumulates below which a matmul runs on one thread: splitting a small product
+/// across threads costs more in synchronisation than it saves (measured: 256×29×256 takes 45 µs
+/// on one thread and 250 µs on two).
+const PARALLEL_MIN_MACS: usize = 1 << 22;
+
+/// `par` for a product of `m × k × n` multiply-accumulates: sequential if it is small.
+fn par_for(par: Par, m: usize, k: usize, n: usize) -> Par {
+    if m * k * n >= PARALLEL_MIN_MACS {
+        par
+    } else {
+        Par::Seq
+    }
+}
+
 /// A dense layer whose weights `(out, inp)` row-major and bias `(out)` sit at `offset` in its
 /// network's flat parameter buffer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -52,7 +66,7 @@ impl Linear {
             view(x, rows, self.inp),
             view(w, self.inp, self.out),
             T::ONE,
-            par,
+            par_for(par, rows, self.inp, self.out),
         );
     }
 
@@ -70,6 +84,7 @@ impl Linear {
         par: Par,
     ) {
         let dy_m = view(dy, rows, self.out);
+        let par = par_for(par, rows, self.inp, self.out);
         if let Some(g) = g {
             let (dw, db) = self.grads_mut(g);
             // differentiates `y = x Wᵀ`: dWᵀ (IN, OUT) += xᵀ (IN, B) · dy (B, OUT)
@@ -83,11 +98,7 @@ impl Linear {
             );
             // differentiates `+ b`: db[j] += Σ_b dy[b, j]
             for (dbj, col) in db.iter_mut().zip(dy.chunks_exact(rows)) {
-                let mut s = T::ZERO;
-                for &v in col {
-                    s += v;
-                }
-                *dbj += s;
+                *dbj += column_sum(col);
             }
         }
         if let Some(dx) = dx {
@@ -102,6 +113,26 @@ impl Linear {
             );
         }
     }
+}
+
+/// Sum of a column with eight independent accumulators, so the loop vectorises instead of
+/// waiting on one add chain (the order is fixed, so results stay deterministic).
+fn column_sum<T: Real>(col: &[T]) -> T {
+    let mut acc = [T::ZERO; 8];
+    let mut chunks = col.chunks_exact(8);
+    for c in &mut chunks {
+        for (a, &v) in acc.iter_mut().zip(c) {
+            *a += v;
+        }
+    }
+    let mut s = T::ZERO;
+    for &v in chunks.remainder() {
+        s += v;
+    }
+    for a in acc {
+        s += a;
+    }
+    s
 }
 
 #[cfg(test)]
@@ -173,11 +204,16 @@ mod tests {
         }
         for b in 0..rows {
             for i in 0..inp {
-                let want: f64 = (0..out).map(|o| dy[o * rows + b] * l.weight(&p)[o * inp + i]).sum();
+                let want: f64 = (0..out)
+                    .map(|o| dy[o * rows + b] * l.weight(&p)[o * inp + i])
+                    .sum();
                 assert!((dx[i * rows + b] - 0.25 - want).abs() < 1e-12);
             }
         }
-        assert!(g[..l.offset].iter().all(|&v| v == 0.5), "other layers untouched");
+        assert!(
+            g[..l.offset].iter().all(|&v| v == 0.5),
+            "other layers untouched"
+        );
     }
 
     #[test]

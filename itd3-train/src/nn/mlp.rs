@@ -37,7 +37,12 @@ pub struct MlpTape<T> {
 impl<T: Real> MlpTape<T> {
     /// Buffers for `rows` samples.
     pub fn new(mlp: &Mlp, rows: usize) -> Self {
-        let bufs = || mlp.layers.iter().map(|l| vec![T::ZERO; rows * l.out]).collect();
+        let bufs = || {
+            mlp.layers
+                .iter()
+                .map(|l| vec![T::ZERO; rows * l.out])
+                .collect()
+        };
         Self {
             rows,
             acts: bufs(),
@@ -59,7 +64,10 @@ impl<T: Real> MlpTape<T> {
 impl Mlp {
     /// Reserves `widths[0] → widths[1] → … → widths[last]` in `layout`.
     pub fn new(layout: &mut ParamLayout, widths: &[usize], output: OutputActivation) -> Self {
-        let layers = widths.windows(2).map(|w| layout.linear(w[0], w[1])).collect();
+        let layers = widths
+            .windows(2)
+            .map(|w| layout.linear(w[0], w[1]))
+            .collect();
         Self { layers, output }
     }
 
@@ -128,7 +136,15 @@ impl Mlp {
                 let (lower, upper) = tape.dacts.split_at_mut(l);
                 let dinput = &mut lower[l - 1];
                 dinput.fill(T::ZERO);
-                layer.backward(p, g.as_deref_mut(), &tape.acts[l - 1], &upper[0], Some(dinput), rows, par);
+                layer.backward(
+                    p,
+                    g.as_deref_mut(),
+                    &tape.acts[l - 1],
+                    &upper[0],
+                    Some(dinput),
+                    rows,
+                    par,
+                );
                 // differentiates the ReLU after layer l − 1
                 relu_backward(&tape.acts[l - 1], dinput);
             }
@@ -155,7 +171,11 @@ mod tests {
         let loss = |p: &[f64], x: &[f64]| {
             let mut tape = MlpTape::new(&mlp, rows);
             mlp.forward(p, x, &mut tape, Par::Seq);
-            tape.output().iter().zip(&c).map(|(a, b)| a * b).sum::<f64>()
+            tape.output()
+                .iter()
+                .zip(&c)
+                .map(|(a, b)| a * b)
+                .sum::<f64>()
         };
         let mut tape = MlpTape::new(&mlp, rows);
         mlp.forward(&p, &x, &mut tape, Par::Seq);

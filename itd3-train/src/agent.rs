@@ -1,0 +1,37 @@
+//! What the training loop needs from an algorithm (TD3, ITD3) and what evaluation needs from
+//! a policy.
+
+use crate::replay::Batch;
+
+/// A deterministic policy: observation in, action in `[-1, 1]^m` out.
+pub trait Policy {
+    /// Writes the action for `obs` into `action`.
+    fn act(&mut self, obs: &[f32], action: &mut [f32]);
+}
+
+/// Losses and Q statistics of one update (the paper's figures 1-4).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct UpdateStats {
+    /// Mean of the two critics' MSE losses.
+    pub critic_loss: f32,
+    /// Mean Q₁(s, a) over the batch.
+    pub q_mean: f32,
+    /// Mean TD target y over the batch.
+    pub target_q_mean: f32,
+    /// Largest Q₁(s, a) in the batch.
+    pub q_max: f32,
+    /// Actor loss `−mean Q₁(s, π(s))`, on the updates that train the actor.
+    pub actor_loss: Option<f32>,
+    /// Encoder loss (latent MSE + λ·MMD²), ITD3 only.
+    pub encoder_loss: Option<f32>,
+    /// Mean intrinsic reward added to the batch, ITD3 only.
+    pub intrinsic_mean: Option<f32>,
+}
+
+/// An off-policy actor-critic learner.
+pub trait Agent: Policy {
+    /// One gradient update on a sampled batch.
+    fn update(&mut self, batch: &Batch) -> UpdateStats;
+    /// Training batch size the agent's buffers are sized for.
+    fn batch_size(&self) -> usize;
+}

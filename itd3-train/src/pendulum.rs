@@ -1,0 +1,99 @@
+//! Gymnasium's `Pendulum-v1`, ported as a test environment with a known answer for TD3.
+
+use std::f32::consts::PI;
+
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+use crate::env::{Env, Outcome, Step};
+
+const MAX_SPEED: f32 = 8.0;
+const MAX_TORQUE: f32 = 2.0;
+const DT: f32 = 0.05;
+const G: f32 = 10.0;
+const M: f32 = 1.0;
+const L: f32 = 1.0;
+/// Gymnasium's `TimeLimit` for this task.
+pub const EPISODE_STEPS: usize = 200;
+
+/// Pendulum swing-up: observation `[cos θ, sin θ, θ̇]`, action torque / 2 in `[-1, 1]`.
+#[derive(Clone, Debug, Default)]
+pub struct Pendulum {
+    theta: f32,
+    theta_dot: f32,
+    steps: usize,
+}
+
+fn angle_normalize(x: f32) -> f32 {
+    (x + PI).rem_euclid(2.0 * PI) - PI
+}
+
+impl Pendulum {
+    fn observe(&self, obs: &mut [f32]) {
+        obs[0] = self.theta.cos();
+        obs[1] = self.theta.sin();
+        obs[2] = self.theta_dot;
+    }
+}
+
+impl Env for Pendulum {
+    fn obs_dim(&self) -> usize {
+        3
+    }
+
+    fn act_dim(&self) -> usize {
+        1
+    }
+
+    fn reset(&mut self, seed: u64, obs: &mut [f32]) {
+        let mut rng = StdRng::seed_from_u64(seed);
+        self.theta = rng.random_range(-PI..PI);
+        self.theta_dot = rng.random_range(-1.0..1.0);
+        self.steps = 0;
+        self.observe(obs);
+    }
+
+    fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
+        let u = itd3_core::action::clamp_unit(action[0]) * MAX_TORQUE;
+        let (th, thdot) = (self.theta, self.theta_dot);
+        let cost = angle_normalize(th).powi(2) + 0.1 * thdot * thdot + 0.001 * u * u;
+        let new_thdot = (thdot + (3.0 * G / (2.0 * L) * th.sin() + 3.0 / (M * L * L) * u) * DT)
+            .clamp(-MAX_SPEED, MAX_SPEED);
+        self.theta = th + new_thdot * DT;
+        self.theta_dot = new_thdot;
+        self.steps += 1;
+        self.observe(obs);
+        let truncated = self.steps >= EPISODE_STEPS;
+        Step {
+            reward: -cost,
+            terminated: false,
+            truncated,
+            outcome: if truncated {
+                Outcome::Timeout
+            } else {
+                Outcome::Running
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hanging_still_costs_pi_squared_and_episodes_truncate() {
+        let mut p = Pendulum::default();
+        let mut obs = [0.0; 3];
+        p.reset(0, &mut obs);
+        p.theta = PI;
+        p.theta_dot = 0.0;
+        let s = p.step(&[0.0], &mut obs);
+        assert!((s.reward + PI * PI).abs() < 1e-4);
+        for _ in 1..EPISODE_STEPS - 1 {
+            assert!(!p.step(&[0.0], &mut obs).done());
+        }
+        let last = p.step(&[0.0], &mut obs);
+        assert!(last.truncated && !last.terminated);
+    }
+}

@@ -1,0 +1,337 @@
+//! The training loop, top to bottom as in CleanRL's `td3_continuous_action.py`: act (uniform
+//! during warm-up, then policy plus Gaussian noise), step, store, reset on episode end, update,
+//! evaluate on held-out episodes every `eval_every` steps.
+//!
+//! All randomness is drawn from streams derived from `(seed, step)` ([`seeds::derive`]), so the
+//! loop's state is its counters, the replay buffer and the agent: a resumed run continues
+//! exactly as the uninterrupted one would have.
+
+use std::time::Instant;
+
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use crate::agent::{Agent, UpdateStats};
+use crate::env::{Env, Outcome};
+use crate::eval::{evaluate, EvalReport};
+use crate::replay::{Batch, ReplayBuffer};
+use crate::seeds;
+
+/// The loop's settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Environment steps in all.
+    pub total_steps: usize,
+    /// Steps of uniform random actions before learning starts.
+    pub warmup_steps: usize,
+    /// Standard deviation of the Gaussian exploration noise (actions in `[-1, 1]`).
+    pub exploration_noise: f32,
+    /// Replay buffer capacity (transitions).
+    pub replay_capacity: usize,
+    /// Steps between evaluations (and metrics rows).
+    pub eval_every: usize,
+    /// Held-out episodes per evaluation during training.
+    pub eval_episodes: usize,
+    /// Run seed: weights, exploration, sampling and training episodes derive from it.
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            total_steps: 100_000,
+            warmup_steps: 5_000,
+            exploration_noise: 0.1,
+            replay_capacity: 1_000_000,
+            eval_every: 5_000,
+            eval_episodes: 50,
+            seed: 0,
+        }
+    }
+}
+
+/// One row of the training curves (the paper's figures 1-4), averaged over a window.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MetricsRow {
+    /// Environment steps so far.
+    pub step: usize,
+    /// Wall-clock seconds of training so far.
+    pub wall_seconds: f64,
+    /// Training episodes finished so far.
+    pub episodes: u64,
+    /// Fraction of the window's finished training episodes that reached the goal.
+    pub train_success: f64,
+    /// Held-out evaluation at this step.
+    pub eval: EvalReport,
+    /// Window mean critic loss.
+    pub critic_loss: f64,
+    /// Window mean actor loss.
+    pub actor_loss: f64,
+    /// Window mean Q₁(s, a).
+    pub q_mean: f64,
+    /// Window mean TD target.
+    pub target_q_mean: f64,
+    /// Window maximum Q₁(s, a).
+    pub q_max: f64,
+    /// Window mean encoder loss (ITD3).
+    pub encoder_loss: f64,
+    /// Window mean intrinsic reward (ITD3).
+    pub intrinsic_mean: f64,
+}
+
+/// Running sums of update statistics between two metrics rows.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+struct Window {
+    updates: u64,
+    actor_updates: u64,
+    critic_loss: f64,
+    actor_loss: f64,
+    q_mean: f64,
+    target_q_mean: f64,
+    q_max: f64,
+    encoder_loss: f64,
+    intrinsic_mean: f64,
+    episodes: u64,
+    goals: u64,
+}
+
+impl Window {
+    fn add(&mut self, s: &UpdateStats) {
+        if self.updates == 0 {
+            self.q_max = f64::NEG_INFINITY;
+        }
+        self.updates += 1;
+        self.critic_loss += s.critic_loss as f64;
+        self.q_mean += s.q_mean as f64;
+        self.target_q_mean += s.target_q_mean as f64;
+        self.q_max = self.q_max.max(s.q_max as f64);
+        self.encoder_loss += s.encoder_loss.unwrap_or(0.0) as f64;
+        self.intrinsic_mean += s.intrinsic_mean.unwrap_or(0.0) as f64;
+        if let Some(a) = s.actor_loss {
+            self.actor_updates += 1;
+            self.actor_loss += a as f64;
+        }
+    }
+
+    fn row(&self, step: usize, wall_seconds: f64, episodes: u64, eval: EvalReport) -> MetricsRow {
+        let n = self.updates.max(1) as f64;
+        MetricsRow {
+            step,
+            wall_seconds,
+            episodes,
+            train_success: self.goals as f64 / self.episodes.max(1) as f64,
+            eval,
+            critic_loss: self.critic_loss / n,
+            actor_loss: self.actor_loss / self.actor_updates.max(1) as f64,
+            q_mean: self.q_mean / n,
+            target_q_mean: self.target_q_mean / n,
+            q_max: if self.updates == 0 { 0.0 } else { self.q_max },
+            encoder_loss: self.encoder_loss / n,
+            intrinsic_mean: self.intrinsic_mean / n,
+        }
+    }
+}
+
+/// Where a run stands: everything besides the agent and the replay buffer that a checkpoint
+/// must hold to resume.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct LoopState {
+    /// Environment steps taken.
+    pub step: usize,
+    /// Training episodes finished.
+    pub episode: u64,
+    /// Wall-clock seconds spent before this process (for resumed runs).
+    pub wall_seconds_before: f64,
+    /// Metrics rows so far.
+    pub metrics: Vec<MetricsRow>,
+    window: Window,
+}
+
+/// A training run of one agent on one environment.
+pub struct Trainer<A, E> {
+    /// Settings.
+    pub cfg: TrainConfig,
+    /// The learner.
+    pub agent: A,
+    /// The training environment.
+    pub env: E,
+    /// A second copy of the environment for held-out evaluation.
+    pub eval_env: E,
+    /// Experience.
+    pub replay: ReplayBuffer,
+    /// Counters and curves.
+    pub state: LoopState,
+    obs: Vec<f32>,
+    next_obs: Vec<f32>,
+    action: Vec<f32>,
+    batch: Batch,
+    started: Instant,
+}
+
+impl<A: Agent, E: Env + Clone> Trainer<A, E> {
+    /// A new run (or, with a restored `state` and `replay`, a resumed one).
+    pub fn new(
+        cfg: TrainConfig,
+        agent: A,
+        env: E,
+        replay: Option<ReplayBuffer>,
+        state: LoopState,
+    ) -> Self {
+        let (n, m) = (env.obs_dim(), env.act_dim());
+        let replay = replay.unwrap_or_else(|| ReplayBuffer::new(cfg.replay_capacity, n, m));
+        let batch = Batch::new(agent.batch_size(), n, m);
+        let mut t = Self {
+            cfg,
+            eval_env: env.clone(),
+            env,
+            agent,
+            replay,
+            obs: vec![0.0; n],
+            next_obs: vec![0.0; n],
+            action: vec![0.0; m],
+            batch,
+            started: Instant::now(),
+            state,
+        };
+        // The episode in progress at a checkpoint restarts from its seed (checkpoints are taken
+        // between steps; the partial episode's transitions are already in the replay buffer).
+        let seed = seeds::train_episode(cfg.seed, t.state.episode);
+        t.env.reset(seed, &mut t.obs);
+        t
+    }
+
+    /// Wall-clock seconds of training, across resumes.
+    pub fn wall_seconds(&self) -> f64 {
+        self.state.wall_seconds_before + self.started.elapsed().as_secs_f64()
+    }
+
+    /// True once `total_steps` are done.
+    pub fn finished(&self) -> bool {
+        self.state.step >= self.cfg.total_steps
+    }
+
+    /// One environment step, one update, and an evaluation row when one is due (returned).
+    pub fn step(&mut self) -> Option<MetricsRow> {
+        let cfg = self.cfg;
+        let step = self.state.step;
+        let mut rng = StdRng::seed_from_u64(seeds::derive(cfg.seed, step as u64));
+
+        // 1. Act: uniform during warm-up, then the policy plus Gaussian exploration noise.
+        if step < cfg.warmup_steps {
+            for a in &mut self.action {
+                *a = rng.random_range(-1.0..=1.0);
+            }
+        } else {
+            self.agent.act(&self.obs, &mut self.action);
+            let noise = Normal::new(0.0, cfg.exploration_noise).expect("exploration_noise ≥ 0");
+            for a in &mut self.action {
+                *a = (*a + noise.sample(&mut rng)).clamp(-1.0, 1.0);
+            }
+        }
+
+        // 2. Step and store; only goal and collision are terminal, a timeout is not.
+        let out = self.env.step(&self.action, &mut self.next_obs);
+        self.replay.push(
+            &self.obs,
+            &self.action,
+            out.reward,
+            &self.next_obs,
+            out.terminated,
+        );
+        std::mem::swap(&mut self.obs, &mut self.next_obs);
+
+        // 3. On episode end, start the next training episode.
+        if out.done() {
+            self.state.window.episodes += 1;
+            self.state.window.goals += (out.outcome == Outcome::Goal) as u64;
+            self.state.episode += 1;
+            let seed = seeds::train_episode(cfg.seed, self.state.episode);
+            self.env.reset(seed, &mut self.obs);
+        }
+
+        // 4. Learn from a uniformly sampled batch once warm-up is over.
+        if step >= cfg.warmup_steps && self.replay.len() >= self.batch.rows {
+            self.replay.sample(&mut rng, &mut self.batch);
+            let stats = self.agent.update(&self.batch);
+            self.state.window.add(&stats);
+        }
+        self.state.step += 1;
+
+        // 5. Evaluate on held-out episodes.
+        let due = self.state.step % cfg.eval_every.max(1) == 0 || self.finished();
+        due.then(|| {
+            let row = self.evaluate_now();
+            self.state.metrics.push(row);
+            self.state.window = Window::default();
+            row
+        })
+    }
+
+    /// Evaluates the current policy and builds the metrics row for this step.
+    fn evaluate_now(&mut self) -> MetricsRow {
+        let report = self.evaluate(self.cfg.eval_episodes, 0);
+        let (step, episodes) = (self.state.step, self.state.episode);
+        self.state
+            .window
+            .row(step, self.wall_seconds(), episodes, report)
+    }
+
+    /// Deterministic evaluation of the current policy on `episodes` held-out episodes.
+    pub fn evaluate(&mut self, episodes: usize, eval_seed: u64) -> EvalReport {
+        evaluate(
+            &mut self.agent,
+            &mut self.eval_env,
+            episodes,
+            eval_seed,
+            |_, _, _| {},
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pendulum::Pendulum;
+    use crate::td3::{Td3, Td3Config};
+
+    fn short_run(total: usize) -> Trainer<Td3, Pendulum> {
+        let cfg = TrainConfig {
+            total_steps: total,
+            warmup_steps: 300,
+            eval_every: 200,
+            eval_episodes: 2,
+            ..TrainConfig::default()
+        };
+        let td3 = Td3Config {
+            hidden: 32,
+            batch_size: 32,
+            ..Td3Config::default()
+        };
+        let agent = Td3::new(3, 1, td3, cfg.seed, 1);
+        Trainer::new(cfg, agent, Pendulum::default(), None, LoopState::default())
+    }
+
+    #[test]
+    fn rows_arrive_every_eval_interval_and_runs_are_reproducible() {
+        let mut a = short_run(1000);
+        let mut rows = Vec::new();
+        while !a.finished() {
+            rows.extend(a.step());
+        }
+        assert_eq!(
+            rows.iter().map(|r| r.step).collect::<Vec<_>>(),
+            vec![200, 400, 600, 800, 1000]
+        );
+        assert_eq!(a.state.episode, 5);
+        assert_eq!(rows[0].critic_loss, 0.0, "no updates during warm-up");
+        assert!(rows[4].critic_loss > 0.0);
+        let mut b = short_run(1000);
+        while !b.finished() {
+            b.step();
+        }
+        assert_eq!(a.agent.actor.params, b.agent.actor.params);
+    }
+}
