@@ -3,6 +3,9 @@
 use nalgebra::{Point2, Vector2};
 use serde::{Deserialize, Serialize};
 
+/// A vector in the robot frame (+x forward, +y left), metres.
+pub type RobotFrameVector = Vector2<f32>;
+
 /// A planar robot pose: position in metres, heading in radians (counter-clockwise from +x).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Pose2 {

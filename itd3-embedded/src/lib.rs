@@ -1,5 +1,47 @@
-//! no_std, allocation-free policy inference (in progress; see the runtime issue).
+//! `no_std`, allocation-free TD3/ITD3 policy inference from a weight file in flash.
+//!
+//! A [`Policy`] borrows a `&'static [u8]` weight file (e.g. `include_bytes!`) and reads every
+//! weight in place; the only RAM it uses is its activation scratch, an array whose length is a
+//! const generic, so the memory a model needs is fixed before the firmware is flashed:
+//!
+//! ```
+//! use itd3_embedded::{scratch_floats, Policy};
+//! use itd3_embedded::itd3_core::{Arch, ModelSpec, ObsSpec, Preset};
+//!
+//! const OBS: ObsSpec = ObsSpec::DEFAULT;
+//! const MODEL: ModelSpec = ModelSpec::new(Arch::Itd3, Preset::Compact, OBS.obs_dim());
+//! type RobotPolicy<'a> = Policy<'a, { scratch_floats(&MODEL) }>;
+//! # fn load(bytes: &'static [u8]) -> Result<RobotPolicy<'static>, itd3_embedded::Error> {
+//! let policy = RobotPolicy::new_expecting(bytes, &MODEL, &OBS)?; // validates once
+//! # Ok(policy) }
+//! ```
+//!
+//! Loading validates everything once (frame, CRC, shapes, finiteness, and the specs the
+//! firmware was built for); [`Policy::act`] then cannot fail: its input is sanitised (NaN → 0,
+//! clamped to `[-1, 1]`) and a non-finite result becomes the stop action, so the output is
+//! always finite and inside the velocity bounds.
+//!
+//! ## Memory per preset (24-beam observation, 29 features)
+//!
+//! | model | flash: weights f32 / int8 (bytes) | RAM: scratch (bytes) | MACs per `act` |
+//! |---|---:|---:|---:|
+//! | ITD3 paper (h 256, d 256) | 1,378,312 / 355,344 | 5,244 | 343,040 |
+//! | ITD3 compact (h 64, d 64) | 98,824 / 27,408 | 1,404 | 24,320 |
+//! | TD3 paper (h 256) | 295,944 / 77,584 | 2,172 | 73,472 |
+//! | TD3 compact (h 64) | 24,840 / 7,120 | 636 | 6,080 |
+//!
+//! Flash holds the weight file (the tensor bytes above plus a header of a few hundred bytes)
+//! and the code; RAM is the `Policy` value: its scratch (`4 · scratch_floats`) plus the
+//! layer views (a few hundred bytes). The figures come from `itd3_core::ModelSpec`'s `const`
+//! size functions and are checked by this crate's tests.
 #![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
+#![warn(missing_docs)]
 
+mod error;
+mod kernels;
+mod policy;
+
+pub use error::Error;
 pub use itd3_core;
+pub use policy::{scratch_floats, Action, Policy};

@@ -13,11 +13,6 @@ pub fn random_vec(rng: &mut StdRng, n: usize) -> Vec<f64> {
     (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
 }
 
-/// Relative error `|a − n| / max(|a| + |n|, 1e-8)`.
-pub fn rel_error(a: f64, n: f64) -> f64 {
-    (a - n).abs() / (a.abs() + n.abs()).max(1e-8)
-}
-
 /// Central differences of `loss` with respect to every entry of `at`.
 pub fn numeric_gradient(at: &[f64], mut loss: impl FnMut(&[f64]) -> f64) -> Vec<f64> {
     let mut x = at.to_vec();
@@ -34,12 +29,25 @@ pub fn numeric_gradient(at: &[f64], mut loss: impl FnMut(&[f64]) -> f64) -> Vec<
         .collect()
 }
 
-/// Asserts that two gradients agree entry by entry within [`TOLERANCE`].
+/// Asserts that two gradients agree entry by entry within [`TOLERANCE`], relative to
+/// `|a| + |n|` floored at 1e-4 of the largest entry: an entry ten thousand times smaller than
+/// the gradient's scale is dominated by the differences' round-off (about 1e-10 absolute), so it
+/// is held to the gradient's scale instead of its own.
 pub fn assert_gradients_close(what: &str, analytic: &[f64], numeric: &[f64]) {
     assert_eq!(analytic.len(), numeric.len(), "{what}: length");
+    let scale = analytic
+        .iter()
+        .zip(numeric)
+        .map(|(a, n)| a.abs() + n.abs())
+        .fold(0.0, f64::max);
+    assert!(
+        scale > 0.0 || analytic.is_empty(),
+        "{what}: gradient is identically zero"
+    );
+    let floor = (1e-4 * scale).max(1e-8);
     let mut worst = (0.0, 0);
     for (i, (a, n)) in analytic.iter().zip(numeric).enumerate() {
-        let e = rel_error(*a, *n);
+        let e = (a - n).abs() / (a.abs() + n.abs()).max(floor);
         if e > worst.0 {
             worst = (e, i);
         }

@@ -15,6 +15,7 @@ mod avg_l1;
 mod linear;
 mod loss;
 mod mlp;
+mod mmd;
 mod params;
 
 #[cfg(test)]
@@ -25,7 +26,8 @@ pub use avg_l1::AvgL1Norm;
 pub use linear::Linear;
 pub use loss::{mse_backward, mse_forward};
 pub use mlp::{Mlp, MlpTape, OutputActivation};
-pub use params::ParamLayout;
+pub use mmd::{mean_bandwidth, mmd2_backward, mmd2_forward, MmdTape};
+pub use params::{init_linear, ParamLayout};
 
 use faer::{MatMut, MatRef};
 

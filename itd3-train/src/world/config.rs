@@ -197,8 +197,10 @@ fn check(field: &str, v: f32, min: f32, allow_equal: bool) -> Result<(), WorldEr
 }
 
 impl Default for WorldConfig {
-    /// The built-in world: a 10 m × 10 m room, two internal walls forming corridors (the paper's
-    /// figure 5), 6 random circular obstacles, starts and goals anywhere free.
+    /// The built-in world: a 10 m × 10 m room, two offset 4 m internal walls forming a corridor
+    /// between them (after the paper's figure 5), 6 random circular obstacles, starts and goals
+    /// anywhere free. Each wall can be passed on either side, so a memoryless policy that only
+    /// sees 3.5 m around it is not trapped behind one.
     fn default() -> Self {
         Self {
             name: "default".into(),
@@ -207,8 +209,8 @@ impl Default for WorldConfig {
                 height: 10.0,
             },
             walls: vec![
-                Segment::new([0.0, 3.4], [6.0, 3.4]),
-                Segment::new([4.0, 6.6], [10.0, 6.6]),
+                Segment::new([2.0, 3.3], [6.0, 3.3]),
+                Segment::new([4.0, 6.7], [8.0, 6.7]),
             ],
             fixed_obstacles: Vec::new(),
             obstacles: ObstacleRule {

@@ -1,0 +1,95 @@
+//! Dense-layer kernels reading weights in place from little-endian bytes.
+//!
+//! Dot products use [`LANES`] independent accumulators: on the host the compiler turns them
+//! into SIMD lanes, on a Cortex-M4F they hide the FPU's multiply-accumulate latency. No
+//! operation here can panic: lengths come from `chunks_exact` and `zip`.
+
+use itd3_core::weights::{DenseLayer, LayerWeights};
+
+/// Independent accumulators per dot product.
+pub const LANES: usize = 8;
+
+#[inline(always)]
+fn f32_at(c: &[u8]) -> f32 {
+    match c {
+        [a, b, c, d] => f32::from_le_bytes([*a, *b, *c, *d]),
+        _ => 0.0,
+    }
+}
+
+/// `Σ w[i] · x[i]` for one row of little-endian f32 weights.
+#[inline(always)]
+fn dot_f32(row: &[u8], x: &[f32]) -> f32 {
+    let mut acc = [0.0f32; LANES];
+    let mut wc = row.chunks_exact(4 * LANES);
+    let mut xc = x.chunks_exact(LANES);
+    for (w8, x8) in (&mut wc).zip(&mut xc) {
+        for ((a, w), xv) in acc.iter_mut().zip(w8.chunks_exact(4)).zip(x8) {
+            *a += f32_at(w) * xv;
+        }
+    }
+    let mut tail = 0.0;
+    for (w, xv) in wc.remainder().chunks_exact(4).zip(xc.remainder()) {
+        tail += f32_at(w) * xv;
+    }
+    let mut s = 0.0;
+    for a in acc {
+        s += a;
+    }
+    s + tail
+}
+
+/// `Σ q[i] · x[i]` for one row of int8 weights (the scale is applied by the caller).
+#[inline(always)]
+fn dot_i8(row: &[u8], x: &[f32]) -> f32 {
+    let mut acc = [0.0f32; LANES];
+    let mut wc = row.chunks_exact(LANES);
+    let mut xc = x.chunks_exact(LANES);
+    for (w8, x8) in (&mut wc).zip(&mut xc) {
+        for ((a, &w), xv) in acc.iter_mut().zip(w8).zip(x8) {
+            *a += (w as i8) as f32 * xv;
+        }
+    }
+    let mut tail = 0.0;
+    for (&w, xv) in wc.remainder().iter().zip(xc.remainder()) {
+        tail += (w as i8) as f32 * xv;
+    }
+    let mut s = 0.0;
+    for a in acc {
+        s += a;
+    }
+    s + tail
+}
+
+/// `y = W x + b` for a validated layer; `x` holds `inp` floats and `y` `out` floats.
+pub fn dense(layer: &DenseLayer<'_>, x: &[f32], y: &mut [f32]) {
+    let inp = layer.shape.inp;
+    let bias = layer.bias.chunks_exact(4);
+    match layer.weights {
+        LayerWeights::F32(w) => {
+            for ((yo, row), b) in y.iter_mut().zip(w.chunks_exact(4 * inp.max(1))).zip(bias) {
+                *yo = f32_at(b) + dot_f32(row, x);
+            }
+        }
+        LayerWeights::Int8 { values, scales } => {
+            let rows = values.chunks_exact(inp.max(1)).zip(scales.chunks_exact(4));
+            for ((yo, (row, s)), b) in y.iter_mut().zip(rows).zip(bias) {
+                *yo = f32_at(b) + f32_at(s) * dot_i8(row, x);
+            }
+        }
+    }
+}
+
+/// ReLU in place.
+pub fn relu(x: &mut [f32]) {
+    for v in x {
+        *v = itd3_core::math::relu(*v);
+    }
+}
+
+/// tanh in place.
+pub fn tanh(x: &mut [f32]) {
+    for v in x {
+        *v = itd3_core::math::tanh(*v);
+    }
+}

@@ -1,0 +1,546 @@
+//! Improved TD3 (SPEC §5): TD3 plus a latent encoder `E`, a next-latent predictor `P` sharing
+//! the encoder's W2, a curiosity reward from `P`'s error, and MMD regularisation of the latents.
+//!
+//! One update, in order:
+//! 1. latents with the online `E`/`P`: `z_s = E(s)`, `ẑ = P(z_s, a)`, `z' = E(s')` (no grad);
+//! 2. intrinsic reward `e = ‖ẑ − z'‖²`, running max `M ← max(M, max e)`,
+//!    `R = r + β e / (M + 1e-8)`;
+//! 3. TD target from the **target** copies of every network (E/P included, soft-updated with τ):
+//!    `a' = clip(π_t(s', E_t(s')) + ε)`, `y = R + γ (1 − terminal) min_i Q_t,i(s', a', E_t(s'),
+//!    P_t(E_t(s'), a'))`;
+//! 4. critic regression on `Q_i(s, a, z_s, ẑ)`;
+//! 5. every `policy_delay` updates, the actor ascends `Q₁(s, π(s, z_s), z_s, P(z_s, π))`; its
+//!    gradient flows through `P` with respect to the action, never into `E`/`P`'s parameters;
+//! 6. the encoder loss `mean ‖ẑ − sg(z')‖² + λ MMD²(z_s, ẑ)` trains `E` and `P` alone (their
+//!    parameters are disjoint from the actor's and critics', as the paper says);
+//! 7. every `policy_delay` updates, all target copies move by τ.
+//!
+//! Critics and actor see the latents of `E`/`P` as they were at the start of the update, since
+//! `E`/`P` are updated last.
+
+use faer::Par;
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use crate::agent::{Agent, Policy, UpdateStats};
+use crate::latent::{
+    ActorTape, CriticTape, EncoderPredictor, EncoderTape, LatentActor, LatentCritic, PredictorTape,
+};
+use crate::nn::{mean_bandwidth, mmd2_backward, mmd2_forward, Linear, MmdTape};
+use crate::replay::Batch;
+use crate::td3::{Td3Config, Trainable};
+
+/// Floor of the intrinsic reward's running maximum `M₀` and of its denominator.
+pub const INTRINSIC_EPS: f32 = 1e-8;
+
+/// ITD3's hyper-parameters: TD3's plus the latent ones (defaults: SPEC §5).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Itd3Config {
+    /// The TD3 part (widths, γ, τ, noise, delay, learning rates, batch).
+    pub td3: Td3Config,
+    /// Latent width `d`.
+    pub latent: usize,
+    /// Adam learning rate of the encoder and predictor.
+    pub encoder_lr: f32,
+    /// Weight β of the intrinsic reward (0 disables it: the `itd3-no-intrinsic` ablation).
+    pub beta: f32,
+    /// Weight λ of the MMD term (0 disables it: the `itd3-no-mmd` ablation).
+    pub lambda: f32,
+}
+
+impl Default for Itd3Config {
+    fn default() -> Self {
+        Self {
+            td3: Td3Config::default(),
+            latent: 256,
+            encoder_lr: 3e-4,
+            beta: 0.1,
+            lambda: 1.0,
+        }
+    }
+}
+
+/// Runs two jobs on two threads when `threads > 1` (each single-threaded inside).
+fn both<RA: Send, RB: Send>(
+    threads: usize,
+    a: impl FnOnce(Par) -> RA + Send,
+    b: impl FnOnce(Par) -> RB + Send,
+) -> (RA, RB) {
+    if threads > 1 {
+        rayon::join(|| a(Par::Seq), || b(Par::Seq))
+    } else {
+        (a(Par::Seq), b(Par::Seq))
+    }
+}
+
+/// Work buffers for one batch size.
+struct Tapes {
+    enc_s: EncoderTape<f32>,
+    enc_next: EncoderTape<f32>,
+    enc_target: EncoderTape<f32>,
+    pred: PredictorTape<f32>,
+    pred_target: PredictorTape<f32>,
+    pred_pi: PredictorTape<f32>,
+    actor_target: ActorTape<f32>,
+    actor_pi: ActorTape<f32>,
+    critics: [CriticTape<f32>; 2],
+    mmd: MmdTape<f32>,
+    next_action: Vec<f32>,
+    noise: Vec<f32>,
+    reward: Vec<f32>,
+    y: Vec<f32>,
+    dq: [Vec<f32>; 2],
+    dzhat: Vec<f32>,
+    dz: Vec<f32>,
+    da: Vec<f32>,
+}
+
+/// The ITD3 learner.
+pub struct Itd3 {
+    cfg: Itd3Config,
+    obs_dim: usize,
+    act_dim: usize,
+    threads: usize,
+    /// Layout of the encoder and predictor.
+    pub ep_net: EncoderPredictor,
+    /// Layout of the actor.
+    pub actor_net: LatentActor,
+    /// Layout of each critic.
+    pub critic_net: LatentCritic,
+    /// Encoder and predictor parameters (W1…W5) and state.
+    pub ep: Trainable,
+    /// Actor parameters and state.
+    pub actor: Trainable,
+    /// Critics' parameters and state.
+    pub critics: [Trainable; 2],
+    /// Updates done.
+    pub updates: u64,
+    /// Running maximum `M` of the predictor's error (training state: checkpointed).
+    pub intrinsic_max: f32,
+    seed: u64,
+    ep_grad: Vec<f32>,
+    actor_grad: Vec<f32>,
+    critic_grads: [Vec<f32>; 2],
+    tapes: Tapes,
+    act_enc: EncoderTape<f32>,
+    act_actor: ActorTape<f32>,
+}
+
+impl Itd3 {
+    /// A freshly initialised learner on `threads` threads; `seed` fixes weights and noise.
+    pub fn new(obs_dim: usize, act_dim: usize, cfg: Itd3Config, seed: u64, threads: usize) -> Self {
+        let (h, d, b) = (cfg.td3.hidden, cfg.latent, cfg.td3.batch_size);
+        let mut rng = StdRng::seed_from_u64(crate::seeds::derive(seed, u64::MAX));
+        let ep_net = EncoderPredictor::new(obs_dim, act_dim, h, d);
+        let actor_net = LatentActor::new(obs_dim, act_dim, h, d);
+        let critic_net = LatentCritic::new(obs_dim, act_dim, h, d);
+        let mut p = vec![0.0; ep_net.params];
+        ep_net.init(&mut p, &mut rng);
+        let ep = Trainable::new(p, cfg.encoder_lr);
+        let mut p = vec![0.0; actor_net.params];
+        actor_net.init(&mut p, &mut rng);
+        let actor = Trainable::new(p, cfg.td3.actor_lr);
+        let mut critic = || {
+            let mut p = vec![0.0; critic_net.params];
+            critic_net.init(&mut p, &mut rng);
+            Trainable::new(p, cfg.td3.critic_lr)
+        };
+        let critics = [critic(), critic()];
+        let (e, pr) = (&ep_net.encoder, &ep_net.predictor);
+        let tapes = Tapes {
+            enc_s: EncoderTape::new(e, b),
+            enc_next: EncoderTape::new(e, b),
+            enc_target: EncoderTape::new(e, b),
+            pred: PredictorTape::new(pr, b),
+            pred_target: PredictorTape::new(pr, b),
+            pred_pi: PredictorTape::new(pr, b),
+            actor_target: ActorTape::new(&actor_net, b),
+            actor_pi: ActorTape::new(&actor_net, b),
+            critics: [
+                CriticTape::new(&critic_net, b),
+                CriticTape::new(&critic_net, b),
+            ],
+            mmd: MmdTape::new(b),
+            next_action: vec![0.0; b * act_dim],
+            noise: vec![0.0; b * act_dim],
+            reward: vec![0.0; b],
+            y: vec![0.0; b],
+            dq: [vec![0.0; b], vec![0.0; b]],
+            dzhat: vec![0.0; b * d],
+            dz: vec![0.0; b * d],
+            da: vec![0.0; b * act_dim],
+        };
+        Self {
+            act_enc: EncoderTape::new(e, 1),
+            act_actor: ActorTape::new(&actor_net, 1),
+            ep_grad: vec![0.0; ep.params.len()],
+            actor_grad: vec![0.0; actor.params.len()],
+            critic_grads: [vec![0.0; critic_net.params], vec![0.0; critic_net.params]],
+            tapes,
+            cfg,
+            obs_dim,
+            act_dim,
+            threads: threads.max(1),
+            ep_net,
+            actor_net,
+            critic_net,
+            ep,
+            actor,
+            critics,
+            updates: 0,
+            intrinsic_max: INTRINSIC_EPS,
+            seed,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &Itd3Config {
+        &self.cfg
+    }
+
+    /// The inference layers (encoder W1-W3, then actor A0-A3) as `(layer, parameter buffer)`,
+    /// in weight-file order.
+    pub fn inference_layers(&self) -> Vec<(Linear, &[f32])> {
+        let e = &self.ep_net.encoder;
+        let mut v: Vec<(Linear, &[f32])> = [e.l1, e.l2, e.l3]
+            .into_iter()
+            .map(|l| (l, self.ep.params.as_slice()))
+            .collect();
+        v.extend(
+            self.actor_net
+                .layers()
+                .into_iter()
+                .map(|l| (l, self.actor.params.as_slice())),
+        );
+        v
+    }
+
+    /// Parallelism for a chain of matmuls.
+    fn par(&self) -> Par {
+        if self.threads > 1 {
+            Par::rayon(self.threads)
+        } else {
+            Par::Seq
+        }
+    }
+}
+
+impl Policy for Itd3 {
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) {
+        let s = &obs[..self.obs_dim];
+        self.ep_net
+            .encoder
+            .forward(&self.ep.params, s, &mut self.act_enc, Par::Seq);
+        self.actor_net.forward(
+            &self.actor.params,
+            s,
+            &self.act_enc.z,
+            &mut self.act_actor,
+            Par::Seq,
+        );
+        action[..self.act_dim].copy_from_slice(&self.act_actor.out);
+    }
+}
+
+impl Agent for Itd3 {
+    fn batch_size(&self) -> usize {
+        self.cfg.td3.batch_size
+    }
+
+    fn update(&mut self, batch: &Batch) -> UpdateStats {
+        let (cfg, tc) = (self.cfg, self.cfg.td3);
+        let (b, n, d) = (batch.rows, self.obs_dim, self.cfg.latent);
+        let (par, threads) = (self.par(), self.threads);
+        let Itd3 {
+            ep_net,
+            actor_net,
+            critic_net,
+            ep,
+            actor,
+            critics,
+            tapes: t,
+            ..
+        } = self;
+        let (enc, pred) = (&ep_net.encoder, &ep_net.predictor);
+
+        // 1. Latents with the online encoder/predictor.
+        let (s, a, s2) = (&batch.obs, &batch.act, &batch.next_obs);
+        let (enc_s, enc_next) = (&mut t.enc_s, &mut t.enc_next);
+        both(
+            threads,
+            |p| enc.forward(&ep.params, s, enc_s, p),
+            |p| enc.forward(&ep.params, s2, enc_next, p),
+        );
+        pred.forward(&ep.params, &t.enc_s.z, a, &mut t.pred, par);
+
+        // 2. Intrinsic reward from the predictor's error, normalised by its running maximum.
+        let mut err_sum = 0.0;
+        for (i, r) in t.reward.iter_mut().enumerate() {
+            let mut e = 0.0;
+            for j in 0..d {
+                let diff = t.pred.out[j * b + i] - t.enc_next.z[j * b + i];
+                e += diff * diff;
+            }
+            *r = e; // temporarily the raw error e_i
+            err_sum += e;
+        }
+        let batch_max = t.reward.iter().fold(0.0f32, |m, &e| m.max(e));
+        self.intrinsic_max = self.intrinsic_max.max(batch_max);
+        let denom = self.intrinsic_max + INTRINSIC_EPS;
+        let mut intrinsic_sum = 0.0;
+        for (r, &ext) in t.reward.iter_mut().zip(&batch.rew) {
+            let bonus = cfg.beta * (*r / denom);
+            intrinsic_sum += bonus;
+            *r = ext + bonus;
+        }
+
+        // 3. TD target from the target networks.
+        enc.forward(&ep.target, s2, &mut t.enc_target, par);
+        actor_net.forward(&actor.target, s2, &t.enc_target.z, &mut t.actor_target, par);
+        let normal = Normal::new(0.0f32, tc.policy_noise).expect("policy_noise is finite and ≥ 0");
+        let mut rng = StdRng::seed_from_u64(crate::seeds::derive(self.seed, self.updates));
+        for ((na, &pa), e) in t
+            .next_action
+            .iter_mut()
+            .zip(&t.actor_target.out)
+            .zip(&mut t.noise)
+        {
+            *e = normal.sample(&mut rng).clamp(-tc.noise_clip, tc.noise_clip);
+            *na = (pa + *e).clamp(-1.0, 1.0);
+        }
+        pred.forward(
+            &ep.target,
+            &t.enc_target.z,
+            &t.next_action,
+            &mut t.pred_target,
+            par,
+        );
+        let [c0, c1] = &mut *critics;
+        let [t0, t1] = &mut t.critics;
+        let (zt, zsat, na) = (&t.enc_target.z, &t.pred_target.out, &t.next_action);
+        both(
+            threads,
+            |p| critic_net.forward(&c0.target, s2, na, zt, zsat, t0, p),
+            |p| critic_net.forward(&c1.target, s2, na, zt, zsat, t1, p),
+        );
+        for i in 0..b {
+            let min_q = t0.q[i].min(t1.q[i]);
+            t.y[i] = t.reward[i] + tc.gamma * (1.0 - batch.terminal[i]) * min_q;
+        }
+
+        // 4. Critic regression on Q_i(s, a, z_s, ẑ), both critics side by side.
+        let (zs, zsa, y) = (&t.enc_s.z, &t.pred.out, &t.y);
+        let [g0, g1] = &mut self.critic_grads;
+        let [d0, d1] = &mut t.dq;
+        let fit = |c: &mut Trainable,
+                   tape: &mut CriticTape<f32>,
+                   g: &mut Vec<f32>,
+                   dq: &mut Vec<f32>,
+                   p: Par| {
+            critic_net.forward(&c.params, s, a, zs, zsa, tape, p);
+            let mut sq = 0.0;
+            for ((d, &q), &y) in dq.iter_mut().zip(&tape.q).zip(y) {
+                sq += (q - y) * (q - y);
+                *d = 2.0 * (q - y) / b as f32;
+            }
+            g.fill(0.0);
+            critic_net.backward(&c.params, Some(g), tape, dq, false, p);
+            c.adam.step(&mut c.params, g);
+            sq / b as f32
+        };
+        let (l0, l1) = both(
+            threads,
+            |p| fit(c0, t0, g0, d0, p),
+            |p| fit(c1, t1, g1, d1, p),
+        );
+        let q1 = &t0.q;
+        let mut stats = UpdateStats {
+            critic_loss: 0.5 * (l0 + l1),
+            q_mean: q1.iter().sum::<f32>() / b as f32,
+            target_q_mean: t.y.iter().sum::<f32>() / b as f32,
+            q_max: q1.iter().fold(f32::NEG_INFINITY, |m, &q| m.max(q)),
+            intrinsic_mean: Some(intrinsic_sum / b as f32),
+            ..UpdateStats::default()
+        };
+
+        // 5. Delayed actor ascent on Q₁(s, π(s, z_s), z_s, P(z_s, π)).
+        let delayed = (self.updates + 1) % tc.policy_delay as u64 == 0;
+        if delayed {
+            actor_net.forward(&actor.params, s, zs, &mut t.actor_pi, par);
+            pred.forward(&ep.params, zs, &t.actor_pi.out, &mut t.pred_pi, par);
+            critic_net.forward(&c0.params, s, &t.actor_pi.out, zs, &t.pred_pi.out, t0, par);
+            stats.actor_loss = Some(-t0.q.iter().sum::<f32>() / b as f32);
+            d0.fill(-1.0 / b as f32);
+            critic_net.backward(&c0.params, None, t0, d0, true, par);
+            // ∂Q/∂a = through [s, a] + through z_sa = P(z_s, a); P's parameters get nothing
+            pred.backward(&ep.params, None, &mut t.pred_pi, t0.dzsa(), true, par);
+            for (j, da) in t.da.chunks_exact_mut(b).enumerate() {
+                let via_sa = &t0.dsa[(n + j) * b..(n + j + 1) * b];
+                let via_p = &t.pred_pi.dinput[(d + j) * b..(d + j + 1) * b];
+                for ((o, &x), &y) in da.iter_mut().zip(via_sa).zip(via_p) {
+                    *o = x + y;
+                }
+            }
+            self.actor_grad.fill(0.0);
+            actor_net.backward(
+                &actor.params,
+                &mut self.actor_grad,
+                s,
+                &mut t.actor_pi,
+                &t.da,
+                par,
+            );
+            actor.adam.step(&mut actor.params, &self.actor_grad);
+        }
+
+        // 6. Encoder loss: mean ‖ẑ − sg(z')‖² + λ MMD²(z_s, ẑ), on E and P alone.
+        let mut enc_loss = err_sum / b as f32;
+        for ((dz, &zh), &zn) in t.dzhat.iter_mut().zip(&t.pred.out).zip(&t.enc_next.z) {
+            *dz = 2.0 * (zh - zn) / b as f32;
+        }
+        t.dz.fill(0.0);
+        if cfg.lambda > 0.0 {
+            let h = mean_bandwidth(&t.enc_s.z, &t.pred.out, b);
+            let mmd = mmd2_forward(&t.enc_s.z, &t.pred.out, d, h, &mut t.mmd, par);
+            enc_loss += cfg.lambda * mmd;
+            mmd2_backward(
+                &t.enc_s.z,
+                &t.pred.out,
+                d,
+                &mut t.mmd,
+                cfg.lambda,
+                &mut t.dz,
+                &mut t.dzhat,
+                par,
+            );
+        }
+        self.ep_grad.fill(0.0);
+        pred.backward(
+            &ep.params,
+            Some(&mut self.ep_grad),
+            &mut t.pred,
+            &t.dzhat,
+            true,
+            par,
+        );
+        for (dz, &v) in t.dz.iter_mut().zip(&t.pred.dinput[..b * d]) {
+            *dz += v;
+        }
+        enc.backward(&ep.params, &mut self.ep_grad, s, &mut t.enc_s, &t.dz, par);
+        ep.adam.step(&mut ep.params, &self.ep_grad);
+        stats.encoder_loss = Some(enc_loss);
+
+        // 7. Delayed soft update of every target copy.
+        self.updates += 1;
+        if delayed {
+            for net in [&mut *actor, &mut *c0, &mut *c1, &mut *ep] {
+                net.update_target(tc.tau, threads);
+            }
+        }
+        stats
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small() -> Itd3Config {
+        Itd3Config {
+            td3: Td3Config {
+                hidden: 16,
+                batch_size: 12,
+                ..Td3Config::default()
+            },
+            latent: 8,
+            ..Itd3Config::default()
+        }
+    }
+
+    fn batch(seed: u64) -> Batch {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut b = Batch::new(12, 5, 2);
+        for v in [&mut b.obs, &mut b.act, &mut b.rew, &mut b.next_obs] {
+            v.iter_mut()
+                .for_each(|x| *x = rand::Rng::random_range(&mut rng, -1.0..1.0));
+        }
+        b
+    }
+
+    #[test]
+    fn critic_and_actor_steps_leave_the_encoder_untouched() {
+        // With the encoder's learning rate at 0, only the critic and actor steps could move
+        // E/P: they must not.
+        let cfg = Itd3Config {
+            encoder_lr: 0.0,
+            ..small()
+        };
+        let mut agent = Itd3::new(5, 2, cfg, 3, 1);
+        let (ep0, actor0) = (agent.ep.params.clone(), agent.actor.params.clone());
+        for k in 0..4 {
+            agent.update(&batch(k));
+        }
+        assert_eq!(agent.ep.params, ep0);
+        assert_ne!(agent.actor.params, actor0);
+        // with a learning rate, the encoder loss does move them
+        let mut agent = Itd3::new(5, 2, small(), 3, 1);
+        agent.update(&batch(0));
+        assert_ne!(agent.ep.params, ep0);
+    }
+
+    #[test]
+    fn intrinsic_reward_is_normalised_and_its_max_persists() {
+        let mut agent = Itd3::new(5, 2, small(), 1, 1);
+        assert_eq!(agent.intrinsic_max, INTRINSIC_EPS);
+        let s = agent.update(&batch(0));
+        let bonus = s.intrinsic_mean.unwrap();
+        assert!(bonus > 0.0 && bonus <= 0.1, "β·r̃ with r̃ ∈ [0, 1]: {bonus}");
+        let m = agent.intrinsic_max;
+        assert!(m > INTRINSIC_EPS);
+        agent.update(&batch(1));
+        assert!(agent.intrinsic_max >= m, "running max never decreases");
+        let off = Itd3Config {
+            beta: 0.0,
+            ..small()
+        };
+        let s = Itd3::new(5, 2, off, 1, 1).update(&batch(0));
+        assert_eq!(s.intrinsic_mean, Some(0.0));
+    }
+
+    #[test]
+    fn seeded_runs_are_bit_identical_and_threads_agree() {
+        let run = |threads| {
+            let mut agent = Itd3::new(5, 2, small(), 9, threads);
+            let mut losses = Vec::new();
+            for k in 0..5 {
+                losses.push(agent.update(&batch(k)).encoder_loss.unwrap());
+            }
+            (agent.actor.params.clone(), agent.ep.target.clone(), losses)
+        };
+        assert_eq!(run(1), run(1));
+        let (a1, e1, _) = run(1);
+        let (a2, e2, _) = run(2);
+        for (x, y) in a1.iter().zip(&a2).chain(e1.iter().zip(&e2)) {
+            assert!((x - y).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn encoder_loss_falls_on_a_fixed_batch() {
+        let cfg = Itd3Config {
+            encoder_lr: 1e-3,
+            ..small()
+        };
+        let mut agent = Itd3::new(5, 2, cfg, 2, 1);
+        let b = batch(4);
+        let first = agent.update(&b).encoder_loss.unwrap();
+        let mut last = first;
+        for _ in 0..200 {
+            last = agent.update(&b).encoder_loss.unwrap();
+        }
+        assert!(last < 0.5 * first, "encoder loss {first} → {last}");
+    }
+}

@@ -1,0 +1,285 @@
+//! Squared maximum mean discrepancy with a Gaussian kernel, between two batches of latents.
+//!
+//! `MMD²(X, Y) = mean K(x, x') + mean K(y, y') − 2 mean K(x, y)` (the biased V-statistic, all
+//! pairs including `i = j`), `K(u, v) = exp(−‖u − v‖² / h)`.
+//!
+//! **Bandwidth rule (ours; the paper does not give one):** `h` is the mean squared distance
+//! between all pairs of the pooled sample `X ∪ Y`, `h = 2 (mean‖u‖² − ‖mean u‖²)`, floored at
+//! 1e-6 and treated as a constant (no gradient flows through it). It adapts to the latents'
+//! scale like the median heuristic but costs O(B·d) instead of a sort of B² distances.
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Par};
+
+use super::{view, view_mut, Real};
+
+/// Kernel matrices kept for the backward pass.
+#[derive(Clone, Debug)]
+pub struct MmdTape<T> {
+    rows: usize,
+    /// `K(x_i, x_j)`, `K(y_i, y_j)`, `K(x_i, y_j)`: `(B, B)` column-major each.
+    kxx: Vec<T>,
+    kyy: Vec<T>,
+    kxy: Vec<T>,
+    /// Squared row norms of X and Y: `(B)`.
+    nx: Vec<T>,
+    ny: Vec<T>,
+    /// Row sums of Kxx, Kyy, Kxy and column sums of Kxy (backward scratch): `(B)` each.
+    sums: [Vec<T>; 4],
+    /// The bandwidth used.
+    pub bandwidth: T,
+}
+
+impl<T: Real> MmdTape<T> {
+    /// Buffers for batches of `rows` samples.
+    pub fn new(rows: usize) -> Self {
+        Self {
+            rows,
+            kxx: vec![T::ZERO; rows * rows],
+            kyy: vec![T::ZERO; rows * rows],
+            kxy: vec![T::ZERO; rows * rows],
+            nx: vec![T::ZERO; rows],
+            ny: vec![T::ZERO; rows],
+            sums: std::array::from_fn(|_| vec![T::ZERO; rows]),
+            bandwidth: T::ONE,
+        }
+    }
+}
+
+/// Squared norm of every row of a `(B, d)` column-major matrix.
+fn row_norms<T: Real>(x: &[T], rows: usize, out: &mut [T]) {
+    out.fill(T::ZERO);
+    for col in x.chunks_exact(rows) {
+        for (o, &v) in out.iter_mut().zip(col) {
+            *o += v * v;
+        }
+    }
+}
+
+/// The bandwidth rule above, for `x, y: (B, d)`.
+pub fn mean_bandwidth<T: Real>(x: &[T], y: &[T], rows: usize) -> T {
+    let n = T::of(2.0 * rows as f64);
+    let mut sq = T::ZERO;
+    let mut mean_sq = T::ZERO;
+    for (cx, cy) in x.chunks_exact(rows).zip(y.chunks_exact(rows)) {
+        let mut s = T::ZERO;
+        for (&a, &b) in cx.iter().zip(cy) {
+            s += a + b;
+            sq += a * a + b * b;
+        }
+        let m = s / n;
+        mean_sq += m * m;
+    }
+    let h = T::of(2.0) * (sq / n - mean_sq);
+    h.max(T::of(1e-6))
+}
+
+/// `K = exp(−(n_a[i] + n_b[j] − 2 G[i, j]) / h)` in place over the Gram matrix `G`.
+fn kernel_from_gram<T: Real>(g: &mut [T], na: &[T], nb: &[T], rows: usize, h: T) {
+    let inv_h = T::ONE / h;
+    for (j, col) in g.chunks_exact_mut(rows).enumerate() {
+        for (i, v) in col.iter_mut().enumerate() {
+            let d = (na[i] + nb[j] - T::of(2.0) * *v).max(T::ZERO);
+            *v = (-(d * inv_h)).exp();
+        }
+    }
+}
+
+fn sum<T: Real>(x: &[T]) -> T {
+    let mut s = T::ZERO;
+    for &v in x {
+        s += v;
+    }
+    s
+}
+
+/// `MMD²(X, Y)` for `x, y: (B, d)` with bandwidth `h`; fills the tape for the backward pass.
+pub fn mmd2_forward<T: Real>(
+    x: &[T],
+    y: &[T],
+    dim: usize,
+    h: T,
+    tape: &mut MmdTape<T>,
+    par: Par,
+) -> T {
+    let rows = tape.rows;
+    row_norms(x, rows, &mut tape.nx);
+    row_norms(y, rows, &mut tape.ny);
+    let (xm, ym) = (view(x, rows, dim), view(y, rows, dim));
+    // G = A Bᵀ: (B, d) · (d, B)
+    matmul(
+        view_mut(&mut tape.kxx, rows, rows),
+        Accum::Replace,
+        xm,
+        xm.transpose(),
+        T::ONE,
+        par,
+    );
+    matmul(
+        view_mut(&mut tape.kyy, rows, rows),
+        Accum::Replace,
+        ym,
+        ym.transpose(),
+        T::ONE,
+        par,
+    );
+    matmul(
+        view_mut(&mut tape.kxy, rows, rows),
+        Accum::Replace,
+        xm,
+        ym.transpose(),
+        T::ONE,
+        par,
+    );
+    kernel_from_gram(&mut tape.kxx, &tape.nx, &tape.nx, rows, h);
+    kernel_from_gram(&mut tape.kyy, &tape.ny, &tape.ny, rows, h);
+    kernel_from_gram(&mut tape.kxy, &tape.nx, &tape.ny, rows, h);
+    tape.bandwidth = h;
+    let b2 = T::of((rows * rows) as f64);
+    (sum(&tape.kxx) + sum(&tape.kyy) - T::of(2.0) * sum(&tape.kxy)) / b2
+}
+
+/// Adds `c · ∂MMD²/∂X` into `dx` and `c · ∂MMD²/∂Y` into `dy`, with `k = 4c / (B² h)`:
+/// `dX = k [(diag(Kxy 1) X − Kxy Y) − (diag(Kxx 1) X − Kxx X)]`,
+/// `dY = k [(diag(Kxyᵀ 1) Y − Kxyᵀ X) − (diag(Kyy 1) Y − Kyy Y)]`.
+#[allow(clippy::too_many_arguments)]
+pub fn mmd2_backward<T: Real>(
+    x: &[T],
+    y: &[T],
+    dim: usize,
+    tape: &mut MmdTape<T>,
+    c: T,
+    dx: &mut [T],
+    dy: &mut [T],
+    par: Par,
+) {
+    let rows = tape.rows;
+    let k = T::of(4.0) * c / (T::of((rows * rows) as f64) * tape.bandwidth);
+    let (xm, ym) = (view(x, rows, dim), view(y, rows, dim));
+    // row sums of Kxx, Kyy, Kxy and column sums of Kxy
+    let [rs_xx, rs_yy, rs_xy, cs_xy] = &mut tape.sums;
+    for v in [&mut *rs_xx, &mut *rs_yy, &mut *rs_xy] {
+        v.fill(T::ZERO);
+    }
+    let columns = tape
+        .kxx
+        .chunks_exact(rows)
+        .zip(tape.kyy.chunks_exact(rows))
+        .zip(tape.kxy.chunks_exact(rows));
+    for (((cxx, cyy), cxy), cs) in columns.zip(cs_xy.iter_mut()) {
+        for i in 0..rows {
+            rs_xx[i] += cxx[i];
+            rs_yy[i] += cyy[i];
+            rs_xy[i] += cxy[i];
+        }
+        *cs = sum(cxy);
+    }
+    // diagonal parts: dx[i, :] += k (rs_xy[i] − rs_xx[i]) x[i, :]
+    for ((dcol, xcol), (dycol, ycol)) in dx
+        .chunks_exact_mut(rows)
+        .zip(x.chunks_exact(rows))
+        .zip(dy.chunks_exact_mut(rows).zip(y.chunks_exact(rows)))
+    {
+        for i in 0..rows {
+            dcol[i] += k * (rs_xy[i] - rs_xx[i]) * xcol[i];
+            dycol[i] += k * (cs_xy[i] - rs_yy[i]) * ycol[i];
+        }
+    }
+    // matrix parts: dX += k (Kxx X − Kxy Y), dY += k (Kyy Y − Kxyᵀ X)
+    let (kxx, kyy, kxy) = (
+        view(&tape.kxx, rows, rows),
+        view(&tape.kyy, rows, rows),
+        view(&tape.kxy, rows, rows),
+    );
+    let mut dxm = view_mut(dx, rows, dim);
+    matmul(dxm.as_mut(), Accum::Add, kxx, xm, k, par);
+    matmul(dxm.as_mut(), Accum::Add, kxy, ym, -k, par);
+    let mut dym = view_mut(dy, rows, dim);
+    matmul(dym.as_mut(), Accum::Add, kyy, ym, k, par);
+    matmul(dym.as_mut(), Accum::Add, kxy.transpose(), xm, -k, par);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::gradcheck::{assert_gradients_close, numeric_gradient, random_vec};
+    use rand::rngs::StdRng;
+    use rand::SeedableRng;
+
+    fn naive_mmd2(x: &[f64], y: &[f64], rows: usize, dim: usize, h: f64) -> f64 {
+        let k = |a: &[f64], i: usize, b: &[f64], j: usize| {
+            let d: f64 = (0..dim)
+                .map(|c| (a[c * rows + i] - b[c * rows + j]).powi(2))
+                .sum();
+            (-d / h).exp()
+        };
+        let mut s = 0.0;
+        for i in 0..rows {
+            for j in 0..rows {
+                s += k(x, i, x, j) + k(y, i, y, j) - 2.0 * k(x, i, y, j);
+            }
+        }
+        s / (rows * rows) as f64
+    }
+
+    #[test]
+    fn forward_matches_the_definition_and_is_zero_for_equal_sets() {
+        let mut rng = StdRng::seed_from_u64(1);
+        let (rows, dim) = (6, 4);
+        let x = random_vec(&mut rng, rows * dim);
+        let y = random_vec(&mut rng, rows * dim);
+        let mut tape = MmdTape::new(rows);
+        let h = mean_bandwidth(&x, &y, rows);
+        let v = mmd2_forward(&x, &y, dim, h, &mut tape, Par::Seq);
+        assert!((v - naive_mmd2(&x, &y, rows, dim, h)).abs() < 1e-12);
+        assert!(v > 0.0);
+        assert!(mmd2_forward(&x, &x, dim, h, &mut tape, Par::Seq).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bandwidth_is_the_mean_pooled_squared_distance() {
+        let mut rng = StdRng::seed_from_u64(2);
+        let (rows, dim) = (5, 3);
+        let x = random_vec(&mut rng, rows * dim);
+        let y = random_vec(&mut rng, rows * dim);
+        let pooled: Vec<Vec<f64>> = (0..rows)
+            .map(|i| (0..dim).map(|c| x[c * rows + i]).collect())
+            .chain((0..rows).map(|i| (0..dim).map(|c| y[c * rows + i]).collect()))
+            .collect();
+        let mut total = 0.0;
+        for a in &pooled {
+            for b in &pooled {
+                total += a.iter().zip(b).map(|(p, q)| (p - q).powi(2)).sum::<f64>();
+            }
+        }
+        let want = total / (pooled.len() * pooled.len()) as f64;
+        assert!((mean_bandwidth(&x, &y, rows) - want).abs() < 1e-12);
+    }
+
+    #[test]
+    fn gradient_matches_finite_differences() {
+        let mut rng = StdRng::seed_from_u64(3);
+        let (rows, dim) = (5, 3);
+        let x = random_vec(&mut rng, rows * dim);
+        let y = random_vec(&mut rng, rows * dim);
+        let h = mean_bandwidth(&x, &y, rows); // held fixed, as in training
+        let f = |x: &[f64], y: &[f64]| {
+            let mut tape = MmdTape::new(rows);
+            mmd2_forward(x, y, dim, h, &mut tape, Par::Seq)
+        };
+        let mut tape = MmdTape::new(rows);
+        mmd2_forward(&x, &y, dim, h, &mut tape, Par::Seq);
+        let (mut dx, mut dy) = (vec![0.0; x.len()], vec![0.0; y.len()]);
+        mmd2_backward(&x, &y, dim, &mut tape, 1.5, &mut dx, &mut dy, Par::Seq);
+        let nx: Vec<f64> = numeric_gradient(&x, |x| f(x, &y))
+            .iter()
+            .map(|g| 1.5 * g)
+            .collect();
+        let ny: Vec<f64> = numeric_gradient(&y, |y| f(&x, y))
+            .iter()
+            .map(|g| 1.5 * g)
+            .collect();
+        assert_gradients_close("mmd dx", &dx, &nx);
+        assert_gradients_close("mmd dy", &dy, &ny);
+    }
+}
