@@ -1,5 +1,5 @@
 //! TD3 on the default navigation world, a quick learning check:
-//! `cargo run -p itd3-train --release --example nav_td3 -- [steps] [hidden] [seed]`.
+//! `cargo run -p itd3-train --release --example nav_td3 -- [steps] [hidden] [seed] [world.toml] [threads]`.
 
 use itd3_train::env::Env;
 use itd3_train::td3::{Td3, Td3Config};
@@ -11,7 +11,14 @@ fn main() {
     let steps: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(100_000);
     let hidden: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(64);
     let seed: u64 = args.next().and_then(|s| s.parse().ok()).unwrap_or(0);
-    let world = NavWorld::default_world();
+    let world = match args.next() {
+        Some(p) if p != "-" => {
+            NavWorld::new(itd3_train::world::WorldConfig::from_path(p.as_ref()).expect("world"))
+                .expect("world")
+        }
+        _ => NavWorld::default_world(),
+    };
+    let threads: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(2);
     let cfg = TrainConfig {
         total_steps: steps,
         warmup_steps: 5_000,
@@ -25,11 +32,11 @@ fn main() {
         ..Td3Config::default()
     };
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(2)
+        .num_threads(threads)
         .build()
         .expect("pool");
     pool.install(|| {
-        let agent = Td3::new(world.obs_dim(), 2, td3, seed, 2);
+        let agent = Td3::new(world.obs_dim(), 2, td3, seed, threads);
         let mut t = Trainer::new(cfg, agent, world, None, LoopState::default());
         while !t.finished() {
             if let Some(r) = t.step() {

@@ -30,7 +30,7 @@ use crate::latent::{
 };
 use crate::nn::{mean_bandwidth, mmd2_backward, mmd2_forward, Linear, MmdTape};
 use crate::replay::Batch;
-use crate::td3::{Td3Config, Trainable};
+use crate::td3::{check_len, AgentState, Td3Config, Trainable};
 
 /// Floor of the intrinsic reward's running maximum `M₀` and of its denominator.
 pub const INTRINSIC_EPS: f32 = 1e-8;
@@ -218,6 +218,38 @@ impl Itd3 {
         v
     }
 
+    /// Everything an update depends on, for checkpoints.
+    pub fn snapshot(&self) -> AgentState {
+        AgentState {
+            nets: [&self.ep, &self.actor, &self.critics[0], &self.critics[1]]
+                .map(Clone::clone)
+                .to_vec(),
+            updates: self.updates,
+            intrinsic_max: self.intrinsic_max,
+        }
+    }
+
+    /// Restores a [`Self::snapshot`] of an agent built with the same configuration.
+    pub fn restore(&mut self, state: AgentState) -> Result<(), String> {
+        let [ep, actor, c0, c1]: [Trainable; 4] = state
+            .nets
+            .try_into()
+            .map_err(|_| "not an ITD3 checkpoint".to_string())?;
+        for (a, b) in [
+            (&ep, &self.ep),
+            (&actor, &self.actor),
+            (&c0, &self.critics[0]),
+        ] {
+            check_len(a, b)?;
+        }
+        self.ep = ep;
+        self.actor = actor;
+        self.critics = [c0, c1];
+        self.updates = state.updates;
+        self.intrinsic_max = state.intrinsic_max;
+        Ok(())
+    }
+
     /// Parallelism for a chain of matmuls.
     fn par(&self) -> Par {
         if self.threads > 1 {
@@ -277,16 +309,14 @@ impl Agent for Itd3 {
         pred.forward(&ep.params, &t.enc_s.z, a, &mut t.pred, par);
 
         // 2. Intrinsic reward from the predictor's error, normalised by its running maximum.
-        let mut err_sum = 0.0;
-        for (i, r) in t.reward.iter_mut().enumerate() {
-            let mut e = 0.0;
-            for j in 0..d {
-                let diff = t.pred.out[j * b + i] - t.enc_next.z[j * b + i];
-                e += diff * diff;
+        // e_i = Σ_j (ẑ[i, j] − z'[i, j])², column by column (the layout is (B, d))
+        t.reward.fill(0.0);
+        for (pc, zc) in t.pred.out.chunks_exact(b).zip(t.enc_next.z.chunks_exact(b)) {
+            for ((e, &p), &z) in t.reward.iter_mut().zip(pc).zip(zc) {
+                *e += (p - z) * (p - z);
             }
-            *r = e; // temporarily the raw error e_i
-            err_sum += e;
         }
+        let err_sum: f32 = t.reward.iter().sum(); // t.reward holds the raw errors e_i for now
         let batch_max = t.reward.iter().fold(0.0f32, |m, &e| m.max(e));
         self.intrinsic_max = self.intrinsic_max.max(batch_max);
         let denom = self.intrinsic_max + INTRINSIC_EPS;

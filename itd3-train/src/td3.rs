@@ -92,6 +92,31 @@ impl Trainable {
     }
 }
 
+/// An agent's learnable state: every network (parameters, target, optimiser), the update
+/// count (which seeds the target noise) and, for ITD3, the intrinsic reward's running maximum.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct AgentState {
+    /// Networks in a fixed order (TD3: actor, critics; ITD3: encoder/predictor, actor, critics).
+    pub nets: Vec<Trainable>,
+    /// Updates done.
+    pub updates: u64,
+    /// ITD3's running maximum `M` of the predictor error (0 for TD3).
+    pub intrinsic_max: f32,
+}
+
+/// Refuses a restored network whose size differs from the configured one.
+pub fn check_len(restored: &Trainable, current: &Trainable) -> Result<(), String> {
+    if restored.params.len() == current.params.len() {
+        Ok(())
+    } else {
+        Err(format!(
+            "checkpoint network has {} parameters, the configuration gives {}",
+            restored.params.len(),
+            current.params.len()
+        ))
+    }
+}
+
 /// Copies `s: (B, n)` and `a: (B, m)` into `sa: (B, n + m)`: the critic's input `[s, a]`.
 pub fn concat_columns(sa: &mut [f32], s: &[f32], a: &[f32]) {
     let (left, right) = sa.split_at_mut(s.len());
@@ -355,6 +380,31 @@ impl Td3 {
     /// The configuration.
     pub fn config(&self) -> &Td3Config {
         &self.cfg
+    }
+
+    /// Everything an update depends on, for checkpoints.
+    pub fn snapshot(&self) -> AgentState {
+        AgentState {
+            nets: [&self.actor, &self.critics[0], &self.critics[1]]
+                .map(Clone::clone)
+                .to_vec(),
+            updates: self.updates,
+            intrinsic_max: 0.0,
+        }
+    }
+
+    /// Restores a [`Self::snapshot`] of an agent built with the same configuration.
+    pub fn restore(&mut self, state: AgentState) -> Result<(), String> {
+        let [actor, c0, c1]: [Trainable; 3] = state
+            .nets
+            .try_into()
+            .map_err(|_| "not a TD3 checkpoint".to_string())?;
+        check_len(&actor, &self.actor)?;
+        check_len(&c0, &self.critics[0])?;
+        self.actor = actor;
+        self.critics = [c0, c1];
+        self.updates = state.updates;
+        Ok(())
     }
 
     /// The actor's network shape.

@@ -77,10 +77,11 @@ pub fn mean_bandwidth<T: Real>(x: &[T], y: &[T], rows: usize) -> T {
 /// `K = exp(−(n_a[i] + n_b[j] − 2 G[i, j]) / h)` in place over the Gram matrix `G`.
 fn kernel_from_gram<T: Real>(g: &mut [T], na: &[T], nb: &[T], rows: usize, h: T) {
     let inv_h = T::ONE / h;
-    for (j, col) in g.chunks_exact_mut(rows).enumerate() {
-        for (i, v) in col.iter_mut().enumerate() {
-            let d = (na[i] + nb[j] - T::of(2.0) * *v).max(T::ZERO);
-            *v = (-(d * inv_h)).exp();
+    let two = T::of(2.0);
+    for (col, &nbj) in g.chunks_exact_mut(rows).zip(nb) {
+        for (v, &nai) in col.iter_mut().zip(na) {
+            let d = (nai + nbj - two * *v).max(T::ZERO);
+            *v = (-(d * inv_h)).kernel_exp();
         }
     }
 }

@@ -66,6 +66,9 @@ pub trait Real:
     fn sqrt(self) -> Self;
     /// Exponential.
     fn exp(self) -> Self;
+    /// Exponential for arguments ≤ 0 (kernel values), vectorisable: in f32 a branch-free
+    /// range reduction and degree-6 polynomial (relative error below 3e-7); in f64 `exp`.
+    fn kernel_exp(self) -> Self;
     /// The larger of two values.
     fn max(self, other: Self) -> Self;
     /// The smaller of two values.
@@ -92,6 +95,9 @@ impl Real for f32 {
     }
     fn exp(self) -> Self {
         f32::exp(self)
+    }
+    fn kernel_exp(self) -> Self {
+        fast_exp_f32(self)
     }
     fn max(self, other: Self) -> Self {
         f32::max(self, other)
@@ -122,12 +128,39 @@ impl Real for f64 {
     fn exp(self) -> Self {
         f64::exp(self)
     }
+    fn kernel_exp(self) -> Self {
+        f64::exp(self)
+    }
     fn max(self, other: Self) -> Self {
         f64::max(self, other)
     }
     fn min(self, other: Self) -> Self {
         f64::min(self, other)
     }
+}
+
+/// `e^x` for `x ∈ [-87, 88]` (clamped outside) without a libm call, so loops over it vectorise:
+/// `x = n ln2 + r`, `|r| ≤ ln2/2`, `e^x = 2^n · p(r)` with `p` the degree-6 Taylor polynomial.
+#[inline(always)]
+pub fn fast_exp_f32(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    const LN2_HI: f32 = 0.693_145_75;
+    const LN2_LO: f32 = 1.428_606_8e-6;
+    const ROUND: f32 = 12_582_912.0; // 1.5 · 2²³: adding and subtracting it rounds to an integer
+                                     // max/min rather than clamp: clamp's NaN checks keep the loop from vectorising
+    #[allow(clippy::manual_clamp)]
+    let x = x.max(-87.0).min(88.0);
+    let shifted = x * LOG2E + ROUND;
+    let n = shifted - ROUND;
+    // the integer n sits in the low mantissa bits of `shifted`: no float-to-int conversion
+    let n_int = (shifted.to_bits() as i32).wrapping_sub(ROUND.to_bits() as i32);
+    let r = x - n * LN2_HI - n * LN2_LO;
+    let p = 1.0
+        + r * (1.0
+            + r * (0.5
+                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0))))));
+    let scale = f32::from_bits((n_int.wrapping_add(127) as u32) << 23);
+    scale * p
 }
 
 /// A column-major `(rows, cols)` view of a flat slice.
@@ -140,4 +173,20 @@ pub fn view<T: Real>(x: &[T], rows: usize, cols: usize) -> MatRef<'_, T> {
 #[inline]
 pub fn view_mut<T: Real>(x: &mut [T], rows: usize, cols: usize) -> MatMut<'_, T> {
     MatMut::from_column_major_slice_mut(&mut x[..rows * cols], rows, cols)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn fast_exp_is_accurate() {
+        let mut worst = 0.0f64;
+        let mut x = -87.0f32;
+        while x <= 10.0 {
+            let want = (x as f64).exp();
+            let got = super::fast_exp_f32(x) as f64;
+            worst = worst.max(((got - want) / want).abs());
+            x += 0.013;
+        }
+        assert!(worst < 3e-7, "relative error {worst:e}");
+    }
 }

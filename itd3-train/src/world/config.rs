@@ -247,11 +247,11 @@ impl Default for WorldConfig {
             reward: RewardConfig {
                 goal: 100.0,
                 collision: -100.0,
-                progress: 10.0,
+                progress: 25.0,
                 proximity: 2.0,
                 proximity_distance: 0.3,
                 turn: 0.05,
-                step: 0.05,
+                step: 0.0,
             },
         }
     }

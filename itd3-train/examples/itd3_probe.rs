@@ -1,0 +1,39 @@
+//! Times ITD3 updates: `cargo run -p itd3-train --release --example itd3_probe -- [paper|compact] [threads]`.
+use itd3_train::agent::Agent;
+use itd3_train::itd3::{Itd3, Itd3Config};
+use itd3_train::replay::Batch;
+use std::time::Instant;
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let preset = args.next().unwrap_or_else(|| "compact".into());
+    let threads: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(2);
+    let mut cfg = Itd3Config::default();
+    if preset == "compact" {
+        cfg.td3.hidden = 64;
+        cfg.latent = 64;
+    }
+    let mut b = Batch::new(256, 29, 2);
+    for (i, v) in b.obs.iter_mut().enumerate() {
+        *v = ((i * 7) % 13) as f32 * 0.1 - 0.6;
+    }
+    b.next_obs.clone_from(&b.obs);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("pool");
+    pool.install(|| {
+        let mut agent = Itd3::new(29, 2, cfg, 0, threads);
+        let n = if preset == "compact" { 2000 } else { 200 };
+        let t = Instant::now();
+        for _ in 0..n {
+            agent.update(&b);
+        }
+        let dt = t.elapsed().as_secs_f64() / n as f64;
+        println!(
+            "itd3 {preset}: {:.2} ms/update, {:.0} updates/s on {threads} thread(s)",
+            dt * 1e3,
+            1.0 / dt
+        );
+    });
+}

@@ -1,0 +1,433 @@
+//! A training run on disk: its configuration, agent, checkpoints, metrics, weights and report.
+//!
+//! ```text
+//! <run dir>/config.toml       everything needed to rerun (algorithm, widths, world, seeds)
+//! <run dir>/metrics.csv       one row per evaluation window (the paper's figures 1-4)
+//! <run dir>/checkpoint.bin    agent + replay + loop state, written atomically (temp + rename)
+//! <run dir>/policy.itd3       the exported f32 weight file; policy-int8.itd3 the int8 one
+//! <run dir>/report.json       held-out results; report.md the same for people
+//! <run dir>/plots/*.png       curves and evaluation trajectories
+//! ```
+
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use itd3_core::{Encoding, ObsSpec, Preset};
+use serde::{Deserialize, Serialize};
+
+use crate::agent::{Agent, Policy, UpdateStats};
+use crate::eval::{evaluate, EvalReport};
+use crate::export::{weight_file, Exportable};
+use crate::itd3::{Itd3, Itd3Config};
+use crate::nn::Linear;
+use crate::replay::{Batch, ReplayBuffer};
+use crate::td3::{AgentState, Td3};
+use crate::train::{LoopState, MetricsRow, TrainConfig};
+use crate::world::{NavWorld, WorldConfig, WorldError};
+
+/// Which algorithm (and ablation) a run trains.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Algo {
+    /// Plain TD3.
+    Td3,
+    /// ITD3 as in the paper.
+    Itd3,
+    /// ITD3 without the intrinsic reward (β = 0).
+    Itd3NoIntrinsic,
+    /// ITD3 without the MMD term (λ = 0).
+    Itd3NoMmd,
+}
+
+impl Algo {
+    /// The name used on the command line and in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Td3 => "td3",
+            Algo::Itd3 => "itd3",
+            Algo::Itd3NoIntrinsic => "itd3-no-intrinsic",
+            Algo::Itd3NoMmd => "itd3-no-mmd",
+        }
+    }
+}
+
+/// Everything that defines a run; saved as `config.toml`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Algorithm.
+    pub algo: Algo,
+    /// Width preset (`paper` or `compact`), recorded for reports; the widths themselves are in
+    /// `agent`.
+    pub preset: PresetName,
+    /// Threads for the updates (results depend on it only through float summation order).
+    pub threads: usize,
+    /// Held-out episodes of the final evaluation.
+    pub final_eval_episodes: usize,
+    /// The loop.
+    pub train: TrainConfig,
+    /// Hyper-parameters (TD3 uses its `td3` part).
+    pub agent: Itd3Config,
+    /// The world, written out in full.
+    pub world: WorldConfig,
+}
+
+/// A serialisable preset name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum PresetName {
+    /// Hidden 256, latent 256.
+    Paper,
+    /// Hidden 64, latent 64.
+    Compact,
+}
+
+impl PresetName {
+    /// The core preset.
+    pub fn preset(self) -> Preset {
+        match self {
+            PresetName::Paper => Preset::Paper,
+            PresetName::Compact => Preset::Compact,
+        }
+    }
+}
+
+impl RunConfig {
+    /// A run of `algo` at `preset` widths with the defaults of SPEC §4-5.
+    pub fn new(algo: Algo, preset: PresetName, world: WorldConfig) -> Self {
+        let p = preset.preset();
+        let mut agent = Itd3Config::default();
+        agent.td3.hidden = p.hidden();
+        agent.latent = p.latent();
+        match algo {
+            Algo::Itd3NoIntrinsic => agent.beta = 0.0,
+            Algo::Itd3NoMmd => agent.lambda = 0.0,
+            Algo::Td3 | Algo::Itd3 => {}
+        }
+        Self {
+            algo,
+            preset,
+            threads: 2,
+            final_eval_episodes: 1000,
+            train: TrainConfig::default(),
+            agent,
+            world,
+        }
+    }
+}
+
+/// Why a run could not go on; every message is a sentence for the user.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RunError {
+    /// A file operation failed.
+    #[error("{what} {path}: {source}")]
+    Io {
+        /// What was being done.
+        what: &'static str,
+        /// The file.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The world is invalid.
+    #[error(transparent)]
+    World(#[from] WorldError),
+    /// A configuration or checkpoint file could not be read.
+    #[error("{path} is not a valid {what}: {message}")]
+    Format {
+        /// What the file should have been.
+        what: &'static str,
+        /// The file.
+        path: String,
+        /// The parser's message.
+        message: String,
+    },
+    /// A weight file could not be written or used.
+    #[error("weight file: {0}")]
+    Weights(String),
+    /// The run directory exists already.
+    #[error("run directory {0} already exists; pass --resume {0} to continue it, or choose another --out")]
+    Exists(String),
+}
+
+fn io<'p>(what: &'static str, path: &'p Path) -> impl FnOnce(std::io::Error) -> RunError + 'p {
+    move |source| RunError::Io {
+        what,
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+/// Writes `bytes` to `path` atomically: a temporary file in the same directory, synced, then
+/// renamed over the target, so a run killed mid-write leaves the previous file intact.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
+    let tmp = path.with_extension("tmp");
+    let mut f = fs::File::create(&tmp).map_err(io("cannot create", &tmp))?;
+    f.write_all(bytes).map_err(io("cannot write", &tmp))?;
+    f.sync_all().map_err(io("cannot sync", &tmp))?;
+    fs::rename(&tmp, path).map_err(io("cannot replace", path))
+}
+
+/// TD3 or ITD3 behind one interface.
+pub enum AnyAgent {
+    /// Plain TD3.
+    Td3(Box<Td3>),
+    /// ITD3 and its ablations.
+    Itd3(Box<Itd3>),
+}
+
+impl AnyAgent {
+    /// A fresh agent for a configuration.
+    pub fn new(cfg: &RunConfig, obs_dim: usize) -> Self {
+        let seed = cfg.train.seed;
+        match cfg.algo {
+            Algo::Td3 => AnyAgent::Td3(Box::new(Td3::new(
+                obs_dim,
+                2,
+                cfg.agent.td3,
+                seed,
+                cfg.threads,
+            ))),
+            _ => AnyAgent::Itd3(Box::new(Itd3::new(
+                obs_dim,
+                2,
+                cfg.agent,
+                seed,
+                cfg.threads,
+            ))),
+        }
+    }
+
+    /// The learnable state.
+    pub fn snapshot(&self) -> AgentState {
+        match self {
+            AnyAgent::Td3(a) => a.snapshot(),
+            AnyAgent::Itd3(a) => a.snapshot(),
+        }
+    }
+
+    /// Restores a snapshot.
+    pub fn restore(&mut self, s: AgentState) -> Result<(), String> {
+        match self {
+            AnyAgent::Td3(a) => a.restore(s),
+            AnyAgent::Itd3(a) => a.restore(s),
+        }
+    }
+}
+
+impl Policy for AnyAgent {
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) {
+        match self {
+            AnyAgent::Td3(a) => a.act(obs, action),
+            AnyAgent::Itd3(a) => a.act(obs, action),
+        }
+    }
+}
+
+impl Agent for AnyAgent {
+    fn update(&mut self, batch: &Batch) -> UpdateStats {
+        match self {
+            AnyAgent::Td3(a) => a.update(batch),
+            AnyAgent::Itd3(a) => a.update(batch),
+        }
+    }
+
+    fn batch_size(&self) -> usize {
+        match self {
+            AnyAgent::Td3(a) => a.batch_size(),
+            AnyAgent::Itd3(a) => a.batch_size(),
+        }
+    }
+}
+
+impl Exportable for AnyAgent {
+    fn model_spec(&self) -> itd3_core::ModelSpec {
+        match self {
+            AnyAgent::Td3(a) => a.model_spec(),
+            AnyAgent::Itd3(a) => a.model_spec(),
+        }
+    }
+
+    fn inference_layers(&self) -> Vec<(Linear, &[f32])> {
+        match self {
+            AnyAgent::Td3(a) => Exportable::inference_layers(a.as_ref()),
+            AnyAgent::Itd3(a) => Exportable::inference_layers(a.as_ref()),
+        }
+    }
+}
+
+/// What a checkpoint holds.
+#[derive(Serialize, Deserialize)]
+pub struct Checkpoint {
+    /// The run's configuration (a resumed run must match it).
+    pub config: RunConfig,
+    /// Networks and counters.
+    pub agent: AgentState,
+    /// Loop counters and metrics so far.
+    pub state: LoopState,
+    /// Experience.
+    pub replay: ReplayBuffer,
+}
+
+/// Paths inside a run directory.
+pub struct RunDir(pub PathBuf);
+
+impl RunDir {
+    /// `config.toml`.
+    pub fn config(&self) -> PathBuf {
+        self.0.join("config.toml")
+    }
+    /// `checkpoint.bin`.
+    pub fn checkpoint(&self) -> PathBuf {
+        self.0.join("checkpoint.bin")
+    }
+    /// `metrics.csv`.
+    pub fn metrics(&self) -> PathBuf {
+        self.0.join("metrics.csv")
+    }
+    /// `policy.itd3` or `policy-int8.itd3`.
+    pub fn weights(&self, encoding: Encoding) -> PathBuf {
+        match encoding {
+            Encoding::F32 => self.0.join("policy.itd3"),
+            Encoding::Int8 => self.0.join("policy-int8.itd3"),
+        }
+    }
+    /// `plots/`.
+    pub fn plots(&self) -> PathBuf {
+        self.0.join("plots")
+    }
+}
+
+/// Reads a checkpoint file.
+pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, RunError> {
+    let bytes = fs::read(path).map_err(io("cannot read checkpoint", path))?;
+    postcard::from_bytes(&bytes).map_err(|e| RunError::Format {
+        what: "checkpoint (written by another version, or damaged)",
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })
+}
+
+/// Writes a checkpoint atomically.
+pub fn write_checkpoint(path: &Path, ck: &Checkpoint) -> Result<(), RunError> {
+    let bytes = postcard::to_allocvec(ck).map_err(|e| RunError::Weights(e.to_string()))?;
+    write_atomic(path, &bytes)
+}
+
+/// Writes the metrics rows as CSV.
+pub fn write_metrics(path: &Path, rows: &[MetricsRow]) -> Result<(), RunError> {
+    let mut s = String::from(
+        "step,wall_seconds,episodes,train_success,eval_success,eval_collision,eval_timeout,eval_return,eval_mean_steps_to_goal,critic_loss,actor_loss,q_mean,target_q_mean,q_max,encoder_loss,intrinsic_mean\n",
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "{},{:.3},{},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6},{:.6}\n",
+            r.step,
+            r.wall_seconds,
+            r.episodes,
+            r.train_success,
+            r.eval.success_rate,
+            r.eval.collision_rate,
+            r.eval.timeout_rate,
+            r.eval.mean_return,
+            r.eval.mean_steps_to_goal.map(|v| format!("{v:.2}")).unwrap_or_default(),
+            r.critic_loss,
+            r.actor_loss,
+            r.q_mean,
+            r.target_q_mean,
+            r.q_max,
+            r.encoder_loss,
+            r.intrinsic_mean,
+        ));
+    }
+    write_atomic(path, s.as_bytes())
+}
+
+/// A weight file evaluated through `itd3-embedded`, the code that runs on the robot.
+pub struct RuntimePolicy {
+    runtime: itd3_embedded::Policy<'static, 8192>,
+}
+
+impl RuntimePolicy {
+    /// Loads a weight file, requiring the world's observation spec.
+    pub fn load(bytes: Vec<u8>, obs: &ObsSpec) -> Result<Self, RunError> {
+        let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+        let runtime =
+            itd3_embedded::Policy::new(bytes).map_err(|e| RunError::Weights(e.to_string()))?;
+        if runtime.obs_spec() != obs {
+            return Err(RunError::Weights(format!(
+                "the file was trained for another observation spec ({:?}) than this world's ({:?})",
+                runtime.obs_spec(),
+                obs
+            )));
+        }
+        Ok(Self { runtime })
+    }
+}
+
+impl Policy for RuntimePolicy {
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) {
+        let a = self.runtime.act(obs);
+        action[..2].copy_from_slice(&a.normalized);
+    }
+}
+
+/// Evaluates a weight file through the runtime on held-out episodes of a world.
+pub fn evaluate_file(
+    bytes: Vec<u8>,
+    world: &WorldConfig,
+    episodes: usize,
+    seed: u64,
+) -> Result<EvalReport, RunError> {
+    let mut env = NavWorld::new(world.clone())?;
+    let mut policy = RuntimePolicy::load(bytes, env.obs_spec())?;
+    Ok(evaluate(
+        &mut policy,
+        &mut env,
+        episodes,
+        seed,
+        |_, _, _| {},
+    ))
+}
+
+/// Exports an agent's policy in both encodings into the run directory.
+pub fn export_both(agent: &AnyAgent, obs: &ObsSpec, dir: &RunDir) -> Result<(), RunError> {
+    for enc in [Encoding::F32, Encoding::Int8] {
+        let bytes = weight_file(agent, obs, enc).map_err(|e| RunError::Weights(e.to_string()))?;
+        write_atomic(&dir.weights(enc), &bytes)?;
+    }
+    Ok(())
+}
+
+/// The observation dimension of a world.
+pub fn obs_dim(world: &WorldConfig) -> usize {
+    world.obs_spec().obs_dim()
+}
+
+/// Makes `dir` (and `plots/`), refusing an existing run.
+pub fn create_run_dir(dir: &Path) -> Result<RunDir, RunError> {
+    if dir.join("config.toml").exists() {
+        return Err(RunError::Exists(dir.display().to_string()));
+    }
+    let rd = RunDir(dir.to_path_buf());
+    fs::create_dir_all(rd.plots()).map_err(io("cannot create run directory", dir))?;
+    Ok(rd)
+}
+
+/// Reads a run's `config.toml`.
+pub fn read_config(path: &Path) -> Result<RunConfig, RunError> {
+    let text = fs::read_to_string(path).map_err(io("cannot read run configuration", path))?;
+    toml::from_str(&text).map_err(|e| RunError::Format {
+        what: "run configuration",
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })
+}
+
+/// Writes a run's `config.toml`.
+pub fn write_config(path: &Path, cfg: &RunConfig) -> Result<(), RunError> {
+    let text = toml::to_string(cfg).map_err(|e| RunError::Weights(e.to_string()))?;
+    write_atomic(path, text.as_bytes())
+}
