@@ -215,3 +215,144 @@ impl CopyChecked for [f32] {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use itd3_core::weights::{encode, LayerParams};
+    use itd3_core::{Encoding, Preset};
+
+    fn file(model: &ModelSpec, scale: f32) -> &'static [u8] {
+        let mut seed = 7u32;
+        let mut next = move || {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            ((seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5) * scale
+        };
+        let params: Vec<(Vec<f32>, Vec<f32>)> = (0..model.layer_count())
+            .map(|i| {
+                let s = model.layer(i);
+                (
+                    (0..s.out * s.inp).map(|_| next()).collect(),
+                    (0..s.out).map(|_| next()).collect(),
+                )
+            })
+            .collect();
+        let layers: Vec<LayerParams<'_>> = params
+            .iter()
+            .map(|(w, b)| LayerParams { weight: w, bias: b })
+            .collect();
+        Box::leak(
+            encode(model, &ObsSpec::DEFAULT, Encoding::F32, &layers)
+                .unwrap()
+                .into_boxed_slice(),
+        )
+    }
+
+    const MODEL: ModelSpec = ModelSpec::new(Arch::Itd3, Preset::Compact, 29);
+
+    #[test]
+    fn garbage_input_gives_a_finite_action_inside_the_bounds() {
+        // weights large enough to saturate, inputs of every kind of bad
+        let mut p = Policy::<'static, { scratch_floats(&MODEL) }>::new(file(&MODEL, 50.0)).unwrap();
+        let bad = [
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            1e30,
+            -1e30,
+            -0.0,
+            3.0,
+        ];
+        for k in 0..200 {
+            let obs: Vec<f32> = (0..29).map(|i| bad[(i * 7 + k) % bad.len()]).collect();
+            let a = p.act(&obs);
+            for v in a.normalized {
+                assert!(v.is_finite() && (-1.0..=1.0).contains(&v));
+            }
+            assert!(a.velocity.linear.abs() <= 1.0 && a.velocity.angular.abs() <= 1.0);
+        }
+        // short and long observations are padded or cut
+        assert!(p.act(&[]).normalized.iter().all(|v| v.is_finite()));
+        assert!(p.act(&[0.5; 100]).normalized.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn raw_sensors_of_any_beam_count() {
+        let mut p = Policy::<'static, { scratch_floats(&MODEL) }>::new(file(&MODEL, 1.0)).unwrap();
+        let nan = [f32::NAN; 720];
+        let scan = LidarScan {
+            ranges: &nan,
+            angle_min: 0.0,
+            angle_increment: core::f32::consts::TAU / 720.0,
+        };
+        let a = p.act_from_sensors(
+            &scan,
+            RobotFrameVector::new(f32::NAN, 2.0),
+            [f32::INFINITY, 0.0],
+        );
+        assert!(a.normalized.iter().all(|v| v.is_finite() && v.abs() <= 1.0));
+        // the same observation through the pipeline by hand gives the same action
+        let ranges: [f32; 360] = core::array::from_fn(|i| 0.5 + (i % 7) as f32);
+        let scan = LidarScan {
+            ranges: &ranges,
+            angle_min: -1.0,
+            angle_increment: core::f32::consts::TAU / 360.0,
+        };
+        let goal = RobotFrameVector::new(3.0, -1.0);
+        let a = p.act_from_sensors(&scan, goal, [0.2, -0.1]);
+        let mut obs = [0.0; 29];
+        ObsSpec::DEFAULT
+            .observe_relative(&scan, goal, [0.2, -0.1], &mut obs)
+            .unwrap();
+        assert_eq!(a, p.act(&obs));
+    }
+
+    #[test]
+    fn scratch_and_spec_checks() {
+        let bytes = file(&MODEL, 1.0);
+        assert!(matches!(
+            Policy::<'static, 10>::new(bytes),
+            Err(Error::ScratchTooSmall {
+                needed: 351,
+                available: 10
+            })
+        ));
+        let other = ObsSpec {
+            beams: 36,
+            ..ObsSpec::DEFAULT
+        };
+        assert!(Policy::<'static, 2048>::new_expecting(bytes, &MODEL, &other).is_err());
+        assert!(Policy::<'static, 2048>::new_expecting(bytes, &MODEL, &ObsSpec::DEFAULT).is_ok());
+        assert!(Policy::<'static, 2048>::new(&bytes[..bytes.len() - 3]).is_err());
+    }
+
+    #[test]
+    fn documented_memory_figures() {
+        let n = ObsSpec::DEFAULT.obs_dim();
+        let rows = [
+            (
+                Arch::Itd3,
+                Preset::Paper,
+                1_378_312,
+                355_344,
+                5_244,
+                343_040,
+            ),
+            (Arch::Itd3, Preset::Compact, 98_824, 27_408, 1_404, 24_320),
+            (Arch::Td3, Preset::Paper, 295_944, 77_584, 2_172, 73_472),
+            (Arch::Td3, Preset::Compact, 24_840, 7_120, 636, 6_080),
+        ];
+        for (arch, preset, f32b, i8b, ram, macs) in rows {
+            let m = ModelSpec::new(arch, preset, n);
+            assert_eq!(
+                (
+                    m.f32_bytes(),
+                    m.int8_bytes(),
+                    4 * scratch_floats(&m),
+                    m.inference_macs()
+                ),
+                (f32b, i8b, ram, macs)
+            );
+        }
+    }
+}
