@@ -76,26 +76,35 @@ fn both<RA: Send, RB: Send>(
     }
 }
 
-/// Work buffers for one batch size.
-struct Tapes {
+/// Buffers of the encoder side of an update (latents, predictor, MMD, encoder gradient).
+struct EncoderWork {
     enc_s: EncoderTape<f32>,
     enc_next: EncoderTape<f32>,
-    enc_target: EncoderTape<f32>,
     pred: PredictorTape<f32>,
+    mmd: MmdTape<f32>,
+    dzhat: Vec<f32>,
+    dz: Vec<f32>,
+    grad: Vec<f32>,
+}
+
+/// Buffers of the control side of an update (targets, critics, actor).
+struct ControlWork {
+    /// Copies of `z_s` and `ẑ = P(z_s, a)`, read while the encoder side works on its own.
+    zs: Vec<f32>,
+    zsa: Vec<f32>,
+    enc_target: EncoderTape<f32>,
     pred_target: PredictorTape<f32>,
     pred_pi: PredictorTape<f32>,
     actor_target: ActorTape<f32>,
     actor_pi: ActorTape<f32>,
     critics: [CriticTape<f32>; 2],
-    mmd: MmdTape<f32>,
     next_action: Vec<f32>,
-    noise: Vec<f32>,
     reward: Vec<f32>,
     y: Vec<f32>,
     dq: [Vec<f32>; 2],
-    dzhat: Vec<f32>,
-    dz: Vec<f32>,
     da: Vec<f32>,
+    critic_grads: [Vec<f32>; 2],
+    actor_grad: Vec<f32>,
 }
 
 /// The ITD3 learner.
@@ -121,10 +130,8 @@ pub struct Itd3 {
     /// Running maximum `M` of the predictor's error (training state: checkpointed).
     pub intrinsic_max: f32,
     seed: u64,
-    ep_grad: Vec<f32>,
-    actor_grad: Vec<f32>,
-    critic_grads: [Vec<f32>; 2],
-    tapes: Tapes,
+    enc_work: EncoderWork,
+    ctl_work: ControlWork,
     act_enc: EncoderTape<f32>,
     act_actor: ActorTape<f32>,
 }
@@ -150,36 +157,37 @@ impl Itd3 {
         };
         let critics = [critic(), critic()];
         let (e, pr) = (&ep_net.encoder, &ep_net.predictor);
-        let tapes = Tapes {
+        let enc_work = EncoderWork {
             enc_s: EncoderTape::new(e, b),
             enc_next: EncoderTape::new(e, b),
-            enc_target: EncoderTape::new(e, b),
             pred: PredictorTape::new(pr, b),
+            mmd: MmdTape::new(b),
+            dzhat: vec![0.0; b * d],
+            dz: vec![0.0; b * d],
+            grad: vec![0.0; ep.params.len()],
+        };
+        let ctl_work = ControlWork {
+            zs: vec![0.0; b * d],
+            zsa: vec![0.0; b * d],
+            enc_target: EncoderTape::new(e, b),
             pred_target: PredictorTape::new(pr, b),
             pred_pi: PredictorTape::new(pr, b),
             actor_target: ActorTape::new(&actor_net, b),
             actor_pi: ActorTape::new(&actor_net, b),
-            critics: [
-                CriticTape::new(&critic_net, b),
-                CriticTape::new(&critic_net, b),
-            ],
-            mmd: MmdTape::new(b),
+            critics: [CriticTape::new(&critic_net, b), CriticTape::new(&critic_net, b)],
             next_action: vec![0.0; b * act_dim],
-            noise: vec![0.0; b * act_dim],
             reward: vec![0.0; b],
             y: vec![0.0; b],
             dq: [vec![0.0; b], vec![0.0; b]],
-            dzhat: vec![0.0; b * d],
-            dz: vec![0.0; b * d],
             da: vec![0.0; b * act_dim],
+            critic_grads: [vec![0.0; critic_net.params], vec![0.0; critic_net.params]],
+            actor_grad: vec![0.0; actor.params.len()],
         };
         Self {
             act_enc: EncoderTape::new(e, 1),
             act_actor: ActorTape::new(&actor_net, 1),
-            ep_grad: vec![0.0; ep.params.len()],
-            actor_grad: vec![0.0; actor.params.len()],
-            critic_grads: [vec![0.0; critic_net.params], vec![0.0; critic_net.params]],
-            tapes,
+            enc_work,
+            ctl_work,
             cfg,
             obs_dim,
             act_dim,
@@ -283,195 +291,198 @@ impl Agent for Itd3 {
     }
 
     fn update(&mut self, batch: &Batch) -> UpdateStats {
-        let (cfg, tc) = (self.cfg, self.cfg.td3);
-        let (b, n, d) = (batch.rows, self.obs_dim, self.cfg.latent);
+        let cfg = self.cfg;
+        let b = batch.rows;
         let (par, threads) = (self.par(), self.threads);
-        let Itd3 {
-            ep_net,
-            actor_net,
-            critic_net,
-            ep,
-            actor,
-            critics,
-            tapes: t,
-            ..
-        } = self;
+        let Itd3 { ep_net, actor_net, critic_net, ep, actor, critics, enc_work: ew, ctl_work: cw, .. } = self;
         let (enc, pred) = (&ep_net.encoder, &ep_net.predictor);
 
         // 1. Latents with the online encoder/predictor.
         let (s, a, s2) = (&batch.obs, &batch.act, &batch.next_obs);
-        let (enc_s, enc_next) = (&mut t.enc_s, &mut t.enc_next);
+        let (enc_s, enc_next) = (&mut ew.enc_s, &mut ew.enc_next);
         both(
             threads,
             |p| enc.forward(&ep.params, s, enc_s, p),
             |p| enc.forward(&ep.params, s2, enc_next, p),
         );
-        pred.forward(&ep.params, &t.enc_s.z, a, &mut t.pred, par);
+        pred.forward(&ep.params, &ew.enc_s.z, a, &mut ew.pred, par);
+        cw.zs.copy_from_slice(&ew.enc_s.z);
+        cw.zsa.copy_from_slice(&ew.pred.out);
 
         // 2. Intrinsic reward from the predictor's error, normalised by its running maximum.
         // e_i = Σ_j (ẑ[i, j] − z'[i, j])², column by column (the layout is (B, d))
-        t.reward.fill(0.0);
-        for (pc, zc) in t.pred.out.chunks_exact(b).zip(t.enc_next.z.chunks_exact(b)) {
-            for ((e, &p), &z) in t.reward.iter_mut().zip(pc).zip(zc) {
+        cw.reward.fill(0.0);
+        for (pc, zc) in ew.pred.out.chunks_exact(b).zip(ew.enc_next.z.chunks_exact(b)) {
+            for ((e, &p), &z) in cw.reward.iter_mut().zip(pc).zip(zc) {
                 *e += (p - z) * (p - z);
             }
         }
-        let err_sum: f32 = t.reward.iter().sum(); // t.reward holds the raw errors e_i for now
-        let batch_max = t.reward.iter().fold(0.0f32, |m, &e| m.max(e));
+        let batch_max = cw.reward.iter().fold(0.0f32, |m, &e| m.max(e));
         self.intrinsic_max = self.intrinsic_max.max(batch_max);
         let denom = self.intrinsic_max + INTRINSIC_EPS;
         let mut intrinsic_sum = 0.0;
-        for (r, &ext) in t.reward.iter_mut().zip(&batch.rew) {
+        for (r, &ext) in cw.reward.iter_mut().zip(&batch.rew) {
             let bonus = cfg.beta * (*r / denom);
             intrinsic_sum += bonus;
             *r = ext + bonus;
         }
 
-        // 3. TD target from the target networks.
-        enc.forward(&ep.target, s2, &mut t.enc_target, par);
-        actor_net.forward(&actor.target, s2, &t.enc_target.z, &mut t.actor_target, par);
-        let normal = Normal::new(0.0f32, tc.policy_noise).expect("policy_noise is finite and ≥ 0");
-        let mut rng = StdRng::seed_from_u64(crate::seeds::derive(self.seed, self.updates));
-        for ((na, &pa), e) in t
-            .next_action
-            .iter_mut()
-            .zip(&t.actor_target.out)
-            .zip(&mut t.noise)
-        {
-            *e = normal.sample(&mut rng).clamp(-tc.noise_clip, tc.noise_clip);
-            *na = (pa + *e).clamp(-1.0, 1.0);
-        }
-        pred.forward(
-            &ep.target,
-            &t.enc_target.z,
-            &t.next_action,
-            &mut t.pred_target,
-            par,
-        );
-        let [c0, c1] = &mut *critics;
-        let [t0, t1] = &mut t.critics;
-        let (zt, zsat, na) = (&t.enc_target.z, &t.pred_target.out, &t.next_action);
-        both(
+        // 3-5 (critics, actor) and 6 (encoder gradient) touch disjoint parameters and buffers:
+        // on two threads they run side by side.
+        let noise_seed = crate::seeds::derive(self.seed, self.updates);
+        let delayed = (self.updates + 1) % cfg.td3.policy_delay as u64 == 0;
+        let ep_ro: &Trainable = ep;
+        let (enc_loss, mut stats) = both(
             threads,
-            |p| critic_net.forward(&c0.target, s2, na, zt, zsat, t0, p),
-            |p| critic_net.forward(&c1.target, s2, na, zt, zsat, t1, p),
+            |p| encoder_gradient(ep_net, &ep_ro.params, ew, s, cfg.lambda, p),
+            |p| {
+                let nets = Nets { ep: ep_net, actor: actor_net, critic: critic_net };
+                control_step(&nets, ep_ro, actor, critics, cw, batch, &cfg, noise_seed, delayed, threads, p)
+            },
         );
-        for i in 0..b {
-            let min_q = t0.q[i].min(t1.q[i]);
-            t.y[i] = t.reward[i] + tc.gamma * (1.0 - batch.terminal[i]) * min_q;
-        }
-
-        // 4. Critic regression on Q_i(s, a, z_s, ẑ), both critics side by side.
-        let (zs, zsa, y) = (&t.enc_s.z, &t.pred.out, &t.y);
-        let [g0, g1] = &mut self.critic_grads;
-        let [d0, d1] = &mut t.dq;
-        let fit = |c: &mut Trainable,
-                   tape: &mut CriticTape<f32>,
-                   g: &mut Vec<f32>,
-                   dq: &mut Vec<f32>,
-                   p: Par| {
-            critic_net.forward(&c.params, s, a, zs, zsa, tape, p);
-            let mut sq = 0.0;
-            for ((d, &q), &y) in dq.iter_mut().zip(&tape.q).zip(y) {
-                sq += (q - y) * (q - y);
-                *d = 2.0 * (q - y) / b as f32;
-            }
-            g.fill(0.0);
-            critic_net.backward(&c.params, Some(g), tape, dq, false, p);
-            c.adam.step(&mut c.params, g);
-            sq / b as f32
-        };
-        let (l0, l1) = both(
-            threads,
-            |p| fit(c0, t0, g0, d0, p),
-            |p| fit(c1, t1, g1, d1, p),
-        );
-        let q1 = &t0.q;
-        let mut stats = UpdateStats {
-            critic_loss: 0.5 * (l0 + l1),
-            q_mean: q1.iter().sum::<f32>() / b as f32,
-            target_q_mean: t.y.iter().sum::<f32>() / b as f32,
-            q_max: q1.iter().fold(f32::NEG_INFINITY, |m, &q| m.max(q)),
-            intrinsic_mean: Some(intrinsic_sum / b as f32),
-            ..UpdateStats::default()
-        };
-
-        // 5. Delayed actor ascent on Q₁(s, π(s, z_s), z_s, P(z_s, π)).
-        let delayed = (self.updates + 1) % tc.policy_delay as u64 == 0;
-        if delayed {
-            actor_net.forward(&actor.params, s, zs, &mut t.actor_pi, par);
-            pred.forward(&ep.params, zs, &t.actor_pi.out, &mut t.pred_pi, par);
-            critic_net.forward(&c0.params, s, &t.actor_pi.out, zs, &t.pred_pi.out, t0, par);
-            stats.actor_loss = Some(-t0.q.iter().sum::<f32>() / b as f32);
-            d0.fill(-1.0 / b as f32);
-            critic_net.backward(&c0.params, None, t0, d0, true, par);
-            // ∂Q/∂a = through [s, a] + through z_sa = P(z_s, a); P's parameters get nothing
-            pred.backward(&ep.params, None, &mut t.pred_pi, t0.dzsa(), true, par);
-            for (j, da) in t.da.chunks_exact_mut(b).enumerate() {
-                let via_sa = &t0.dsa[(n + j) * b..(n + j + 1) * b];
-                let via_p = &t.pred_pi.dinput[(d + j) * b..(d + j + 1) * b];
-                for ((o, &x), &y) in da.iter_mut().zip(via_sa).zip(via_p) {
-                    *o = x + y;
-                }
-            }
-            self.actor_grad.fill(0.0);
-            actor_net.backward(
-                &actor.params,
-                &mut self.actor_grad,
-                s,
-                &mut t.actor_pi,
-                &t.da,
-                par,
-            );
-            actor.adam.step(&mut actor.params, &self.actor_grad);
-        }
-
-        // 6. Encoder loss: mean ‖ẑ − sg(z')‖² + λ MMD²(z_s, ẑ), on E and P alone.
-        let mut enc_loss = err_sum / b as f32;
-        for ((dz, &zh), &zn) in t.dzhat.iter_mut().zip(&t.pred.out).zip(&t.enc_next.z) {
-            *dz = 2.0 * (zh - zn) / b as f32;
-        }
-        t.dz.fill(0.0);
-        if cfg.lambda > 0.0 {
-            let h = mean_bandwidth(&t.enc_s.z, &t.pred.out, b);
-            let mmd = mmd2_forward(&t.enc_s.z, &t.pred.out, d, h, &mut t.mmd, par);
-            enc_loss += cfg.lambda * mmd;
-            mmd2_backward(
-                &t.enc_s.z,
-                &t.pred.out,
-                d,
-                &mut t.mmd,
-                cfg.lambda,
-                &mut t.dz,
-                &mut t.dzhat,
-                par,
-            );
-        }
-        self.ep_grad.fill(0.0);
-        pred.backward(
-            &ep.params,
-            Some(&mut self.ep_grad),
-            &mut t.pred,
-            &t.dzhat,
-            true,
-            par,
-        );
-        for (dz, &v) in t.dz.iter_mut().zip(&t.pred.dinput[..b * d]) {
-            *dz += v;
-        }
-        enc.backward(&ep.params, &mut self.ep_grad, s, &mut t.enc_s, &t.dz, par);
-        ep.adam.step(&mut ep.params, &self.ep_grad);
+        ep.adam.step(&mut ep.params, &ew.grad);
         stats.encoder_loss = Some(enc_loss);
+        stats.intrinsic_mean = Some(intrinsic_sum / b as f32);
 
         // 7. Delayed soft update of every target copy.
         self.updates += 1;
         if delayed {
-            for net in [&mut *actor, &mut *c0, &mut *c1, &mut *ep] {
-                net.update_target(tc.tau, threads);
+            let [c0, c1] = critics;
+            for net in [actor, c0, c1, ep] {
+                net.update_target(cfg.td3.tau, threads);
             }
         }
         stats
     }
+}
+
+/// The network layouts, shared read-only by both sides of an update.
+struct Nets<'a> {
+    ep: &'a EncoderPredictor,
+    actor: &'a LatentActor,
+    critic: &'a LatentCritic,
+}
+
+/// Step 6: the gradient of `mean ‖ẑ − sg(z')‖² + λ MMD²(z_s, ẑ)` in `E`/`P`'s parameters, into
+/// `w.grad`; returns the loss.
+fn encoder_gradient(net: &EncoderPredictor, p: &[f32], w: &mut EncoderWork, s: &[f32], lambda: f32, par: Par) -> f32 {
+    let (enc, pred) = (&net.encoder, &net.predictor);
+    let b = s.len() / enc.l1.inp;
+    let d = enc.l3.out;
+    let mut loss = 0.0;
+    for ((dz, &zh), &zn) in w.dzhat.iter_mut().zip(&w.pred.out).zip(&w.enc_next.z) {
+        loss += (zh - zn) * (zh - zn);
+        *dz = 2.0 * (zh - zn) / b as f32;
+    }
+    loss /= b as f32;
+    w.dz.fill(0.0);
+    if lambda > 0.0 {
+        let h = mean_bandwidth(&w.enc_s.z, &w.pred.out, b);
+        let mmd = mmd2_forward(&w.enc_s.z, &w.pred.out, d, h, &mut w.mmd, par);
+        loss += lambda * mmd;
+        mmd2_backward(&w.enc_s.z, &w.pred.out, d, &mut w.mmd, lambda, &mut w.dz, &mut w.dzhat, par);
+    }
+    w.grad.fill(0.0);
+    pred.backward(p, Some(&mut w.grad), &mut w.pred, &w.dzhat, true, par);
+    for (dz, &v) in w.dz.iter_mut().zip(&w.pred.dinput[..b * d]) {
+        *dz += v;
+    }
+    enc.backward(p, &mut w.grad, s, &mut w.enc_s, &w.dz, par);
+    loss
+}
+
+/// Steps 3-5: TD target from the target networks, critic regression, delayed actor ascent.
+#[allow(clippy::too_many_arguments)]
+fn control_step(
+    nets: &Nets<'_>,
+    ep: &Trainable,
+    actor: &mut Trainable,
+    critics: &mut [Trainable; 2],
+    w: &mut ControlWork,
+    batch: &Batch,
+    cfg: &Itd3Config,
+    noise_seed: u64,
+    delayed: bool,
+    threads: usize,
+    par: Par,
+) -> UpdateStats {
+    let tc = cfg.td3;
+    let (b, n, d) = (batch.rows, nets.actor.l0.inp, cfg.latent);
+    let (enc, pred) = (&nets.ep.encoder, &nets.ep.predictor);
+    let (actor_net, critic_net) = (nets.actor, nets.critic);
+    let (s, a, s2) = (&batch.obs, &batch.act, &batch.next_obs);
+
+    // 3. TD target: a' = clip(π_t(s', E_t(s')) + ε), y = R + γ (1 − terminal) min_i Q_t,i.
+    enc.forward(&ep.target, s2, &mut w.enc_target, par);
+    actor_net.forward(&actor.target, s2, &w.enc_target.z, &mut w.actor_target, par);
+    let normal = Normal::new(0.0f32, tc.policy_noise).expect("policy_noise is finite and ≥ 0");
+    let mut rng = StdRng::seed_from_u64(noise_seed);
+    for (na, &pa) in w.next_action.iter_mut().zip(&w.actor_target.out) {
+        let e = normal.sample(&mut rng).clamp(-tc.noise_clip, tc.noise_clip);
+        *na = (pa + e).clamp(-1.0, 1.0);
+    }
+    pred.forward(&ep.target, &w.enc_target.z, &w.next_action, &mut w.pred_target, par);
+    let [c0, c1] = critics;
+    let [t0, t1] = &mut w.critics;
+    let (zt, zsat, na) = (&w.enc_target.z, &w.pred_target.out, &w.next_action);
+    both(
+        threads,
+        |p| critic_net.forward(&c0.target, s2, na, zt, zsat, t0, p),
+        |p| critic_net.forward(&c1.target, s2, na, zt, zsat, t1, p),
+    );
+    for i in 0..b {
+        let min_q = t0.q[i].min(t1.q[i]);
+        w.y[i] = w.reward[i] + tc.gamma * (1.0 - batch.terminal[i]) * min_q;
+    }
+
+    // 4. Critic regression on Q_i(s, a, z_s, ẑ), the two critics side by side.
+    let (zs, zsa, y) = (&w.zs, &w.zsa, &w.y);
+    let fit = |c: &mut Trainable, tape: &mut CriticTape<f32>, g: &mut Vec<f32>, dq: &mut Vec<f32>, p: Par| {
+        critic_net.forward(&c.params, s, a, zs, zsa, tape, p);
+        let mut sq = 0.0;
+        for ((dv, &q), &yv) in dq.iter_mut().zip(&tape.q).zip(y) {
+            sq += (q - yv) * (q - yv);
+            *dv = 2.0 * (q - yv) / b as f32;
+        }
+        g.fill(0.0);
+        critic_net.backward(&c.params, Some(g), tape, dq, false, p);
+        c.adam.step(&mut c.params, g);
+        sq / b as f32
+    };
+    let ([g0, g1], [d0, d1]) = (&mut w.critic_grads, &mut w.dq);
+    let losses = both(threads, |p| fit(c0, t0, g0, d0, p), |p| fit(c1, t1, g1, d1, p));
+    let losses = [losses.0, losses.1];
+    let q1 = &t0.q;
+    let mut stats = UpdateStats {
+        critic_loss: 0.5 * (losses[0] + losses[1]),
+        q_mean: q1.iter().sum::<f32>() / b as f32,
+        target_q_mean: w.y.iter().sum::<f32>() / b as f32,
+        q_max: q1.iter().fold(f32::NEG_INFINITY, |m, &q| m.max(q)),
+        ..UpdateStats::default()
+    };
+
+    // 5. Delayed actor ascent on Q₁(s, π(s, z_s), z_s, P(z_s, π)); P's parameters get nothing.
+    if delayed {
+        actor_net.forward(&actor.params, s, zs, &mut w.actor_pi, par);
+        pred.forward(&ep.params, zs, &w.actor_pi.out, &mut w.pred_pi, par);
+        critic_net.forward(&c0.params, s, &w.actor_pi.out, zs, &w.pred_pi.out, t0, par);
+        stats.actor_loss = Some(-t0.q.iter().sum::<f32>() / b as f32);
+        w.dq[0].fill(-1.0 / b as f32);
+        critic_net.backward(&c0.params, None, t0, &w.dq[0], true, par);
+        // ∂Q/∂a = through [s, a] + through z_sa = P(z_s, a)
+        pred.backward(&ep.params, None, &mut w.pred_pi, t0.dzsa(), true, par);
+        for (j, da) in w.da.chunks_exact_mut(b).enumerate() {
+            let via_sa = &t0.dsa[(n + j) * b..(n + j + 1) * b];
+            let via_p = &w.pred_pi.dinput[(d + j) * b..(d + j + 1) * b];
+            for ((o, &x), &yv) in da.iter_mut().zip(via_sa).zip(via_p) {
+                *o = x + yv;
+            }
+        }
+        w.actor_grad.fill(0.0);
+        actor_net.backward(&actor.params, &mut w.actor_grad, s, &mut w.actor_pi, &w.da, par);
+        actor.adam.step(&mut actor.params, &w.actor_grad);
+    }
+    stats
 }
 
 #[cfg(test)]
