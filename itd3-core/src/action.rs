@@ -2,10 +2,14 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Velocity bounds the policy's normalised actions are scaled to (symmetric: `±max`).
+/// Velocity bounds the policy's normalised actions are scaled to: the linear action maps
+/// `[-1, 1]` affinely onto `[min_linear, max_linear]`, the angular one onto `±max_angular`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ActionBounds {
-    /// Largest forward/backward speed (m/s); the paper uses 1.0.
+    /// Speed at linear action −1 (m/s): `-max_linear` for the paper's symmetric range, 0 for a
+    /// forward-only robot.
+    pub min_linear: f32,
+    /// Speed at linear action +1 (m/s); the paper uses 1.0.
     pub max_linear: f32,
     /// Largest turn rate (rad/s); the paper uses 1.0.
     pub max_angular: f32,
@@ -23,14 +27,26 @@ pub struct Velocity {
 impl ActionBounds {
     /// The paper's bounds: ±1 m/s and ±1 rad/s.
     pub const PAPER: Self = Self {
+        min_linear: -1.0,
         max_linear: 1.0,
         max_angular: 1.0,
     };
 
-    /// True if both bounds are finite and positive.
+    /// Our default: forward only, up to 1 m/s, and ±1 rad/s (see `itd3_train`'s default world
+    /// for why).
+    pub const FORWARD_ONLY: Self = Self {
+        min_linear: 0.0,
+        max_linear: 1.0,
+        max_angular: 1.0,
+    };
+
+    /// True if the bounds are finite, `min_linear < max_linear`, `max_linear > 0` and
+    /// `max_angular > 0`.
     pub fn is_valid(&self) -> bool {
-        self.max_linear.is_finite()
+        self.min_linear.is_finite()
+            && self.max_linear.is_finite()
             && self.max_angular.is_finite()
+            && self.min_linear < self.max_linear
             && self.max_linear > 0.0
             && self.max_angular > 0.0
     }
@@ -38,8 +54,10 @@ impl ActionBounds {
     /// Scales a normalised action; components are first clamped to `[-1, 1]` (NaN reads as 0),
     /// so the result is always finite and within the bounds.
     pub fn scale(&self, action: [f32; 2]) -> Velocity {
+        let half_span = 0.5 * (self.max_linear - self.min_linear);
+        let mid = 0.5 * (self.max_linear + self.min_linear);
         Velocity {
-            linear: clamp_unit(action[0]) * self.max_linear,
+            linear: mid + clamp_unit(action[0]) * half_span,
             angular: clamp_unit(action[1]) * self.max_angular,
         }
     }
@@ -62,6 +80,7 @@ mod tests {
     #[test]
     fn scaling_at_the_bounds() {
         let b = ActionBounds {
+            min_linear: -0.26,
             max_linear: 0.26,
             max_angular: 1.82,
         };
@@ -81,6 +100,16 @@ mod tests {
         );
         assert_eq!(b.scale([0.0, 0.0]), Velocity::default());
         assert_eq!(b.scale([0.5, 0.25]).linear, 0.13);
+        // forward-only: −1 stops, 0 is half speed, +1 full speed
+        let f = ActionBounds {
+            min_linear: 0.0,
+            max_linear: 0.8,
+            max_angular: 1.0,
+        };
+        assert_eq!(f.scale([-1.0, 0.0]).linear, 0.0);
+        assert_eq!(f.scale([0.0, 0.0]).linear, 0.4);
+        assert_eq!(f.scale([1.0, 0.0]).linear, 0.8);
+        assert_eq!(f.scale([f32::NAN, 0.0]).linear, 0.4);
     }
 
     #[test]
@@ -106,14 +135,25 @@ mod tests {
     #[test]
     fn validity() {
         assert!(ActionBounds::PAPER.is_valid());
+        let b = ActionBounds::PAPER;
         assert!(!ActionBounds {
             max_linear: 0.0,
-            max_angular: 1.0
+            ..b
         }
         .is_valid());
         assert!(!ActionBounds {
-            max_linear: 1.0,
-            max_angular: f32::NAN
+            max_angular: f32::NAN,
+            ..b
+        }
+        .is_valid());
+        assert!(!ActionBounds {
+            min_linear: 1.0,
+            ..b
+        }
+        .is_valid());
+        assert!(ActionBounds {
+            min_linear: 0.0,
+            ..b
         }
         .is_valid());
     }

@@ -89,12 +89,12 @@ pub const EXTRA_FEATURES: usize = 5;
 
 impl ObsSpec {
     /// Our default sensor: 24 bins over 360°, 3.5 m range, goal distance over 15 m (the default
-    /// room's diagonal is about 14 m), the paper's action bounds.
+    /// room's diagonal is about 14 m), forward-only action bounds (the built-in world's robot).
     pub const DEFAULT: Self = Self {
         beams: 24,
         max_range: 3.5,
         goal_distance_scale: 15.0,
-        bounds: ActionBounds::PAPER,
+        bounds: ActionBounds::FORWARD_ONLY,
     };
 
     /// Length of the observation vector: `beams + 5`.

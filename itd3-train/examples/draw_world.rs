@@ -22,7 +22,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut trace = EpisodeTrace::begin(&world);
         while trace.outcome == Outcome::Running {
             let (c, s) = (obs[beams + 1], obs[beams + 2]);
-            let step = world.step(&[c.max(0.0), (2.0 * s.atan2(c)).clamp(-1.0, 1.0)], &mut obs);
+            let step = world.step(
+                &[2.0 * c.max(0.0) - 1.0, (2.0 * s.atan2(c)).clamp(-1.0, 1.0)],
+                &mut obs,
+            );
             trace.record(&world);
             trace.outcome = step.outcome;
         }

@@ -1,12 +1,13 @@
 //! TD3 on Pendulum-v1, the known-answer check of the trainer:
 //! `cargo run -p itd3-train --release --example pendulum -- [steps] [seed]`.
-//! Prints the mean held-out return (10 episodes) every 2,000 steps and the wall time.
+//! Prints the mean held-out return (10 episodes) every 2,000 steps and the wall time; exits with
+//! failure if the final mean return over 100 held-out episodes is below -200 (CI runs it).
 
 use itd3_train::pendulum::Pendulum;
 use itd3_train::td3::{Td3, Td3Config};
 use itd3_train::train::{LoopState, TrainConfig, Trainer};
 
-fn main() {
+fn main() -> std::process::ExitCode {
     let mut args = std::env::args().skip(1);
     let steps: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(20_000);
     let seed: u64 = args.next().and_then(|s| s.parse().ok()).unwrap_or(0);
@@ -18,6 +19,14 @@ fn main() {
         seed,
         ..TrainConfig::default()
     };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .expect("thread pool");
+    pool.install(|| run(cfg, seed))
+}
+
+fn run(cfg: TrainConfig, seed: u64) -> std::process::ExitCode {
     let agent = Td3::new(3, 1, Td3Config::default(), seed, 2);
     let mut trainer = Trainer::new(cfg, agent, Pendulum::default(), None, LoopState::default());
     while !trainer.finished() {
@@ -34,4 +43,10 @@ fn main() {
         final_eval.mean_return,
         trainer.wall_seconds()
     );
+    if final_eval.mean_return >= -200.0 {
+        std::process::ExitCode::SUCCESS
+    } else {
+        eprintln!("TD3 did not solve Pendulum (mean return below -200)");
+        std::process::ExitCode::FAILURE
+    }
 }

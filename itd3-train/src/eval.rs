@@ -85,7 +85,7 @@ mod tests {
     impl Policy for GoToGoal {
         fn act(&mut self, obs: &[f32], action: &mut [f32]) {
             let (c, s) = (obs[self.beams + 1], obs[self.beams + 2]);
-            action[0] = c.max(0.0);
+            action[0] = 2.0 * c.max(0.0) - 1.0; // forward-only robot: −1 stops to turn
             action[1] = (2.0 * s.atan2(c)).clamp(-1.0, 1.0);
         }
     }

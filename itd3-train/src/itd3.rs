@@ -174,7 +174,10 @@ impl Itd3 {
             pred_pi: PredictorTape::new(pr, b),
             actor_target: ActorTape::new(&actor_net, b),
             actor_pi: ActorTape::new(&actor_net, b),
-            critics: [CriticTape::new(&critic_net, b), CriticTape::new(&critic_net, b)],
+            critics: [
+                CriticTape::new(&critic_net, b),
+                CriticTape::new(&critic_net, b),
+            ],
             next_action: vec![0.0; b * act_dim],
             reward: vec![0.0; b],
             y: vec![0.0; b],
@@ -294,7 +297,17 @@ impl Agent for Itd3 {
         let cfg = self.cfg;
         let b = batch.rows;
         let (par, threads) = (self.par(), self.threads);
-        let Itd3 { ep_net, actor_net, critic_net, ep, actor, critics, enc_work: ew, ctl_work: cw, .. } = self;
+        let Itd3 {
+            ep_net,
+            actor_net,
+            critic_net,
+            ep,
+            actor,
+            critics,
+            enc_work: ew,
+            ctl_work: cw,
+            ..
+        } = self;
         let (enc, pred) = (&ep_net.encoder, &ep_net.predictor);
 
         // 1. Latents with the online encoder/predictor.
@@ -312,7 +325,12 @@ impl Agent for Itd3 {
         // 2. Intrinsic reward from the predictor's error, normalised by its running maximum.
         // e_i = Σ_j (ẑ[i, j] − z'[i, j])², column by column (the layout is (B, d))
         cw.reward.fill(0.0);
-        for (pc, zc) in ew.pred.out.chunks_exact(b).zip(ew.enc_next.z.chunks_exact(b)) {
+        for (pc, zc) in ew
+            .pred
+            .out
+            .chunks_exact(b)
+            .zip(ew.enc_next.z.chunks_exact(b))
+        {
             for ((e, &p), &z) in cw.reward.iter_mut().zip(pc).zip(zc) {
                 *e += (p - z) * (p - z);
             }
@@ -336,8 +354,14 @@ impl Agent for Itd3 {
             threads,
             |p| encoder_gradient(ep_net, &ep_ro.params, ew, s, cfg.lambda, p),
             |p| {
-                let nets = Nets { ep: ep_net, actor: actor_net, critic: critic_net };
-                control_step(&nets, ep_ro, actor, critics, cw, batch, &cfg, noise_seed, delayed, threads, p)
+                let nets = Nets {
+                    ep: ep_net,
+                    actor: actor_net,
+                    critic: critic_net,
+                };
+                control_step(
+                    &nets, ep_ro, actor, critics, cw, batch, &cfg, noise_seed, delayed, threads, p,
+                )
             },
         );
         ep.adam.step(&mut ep.params, &ew.grad);
@@ -365,7 +389,14 @@ struct Nets<'a> {
 
 /// Step 6: the gradient of `mean ‖ẑ − sg(z')‖² + λ MMD²(z_s, ẑ)` in `E`/`P`'s parameters, into
 /// `w.grad`; returns the loss.
-fn encoder_gradient(net: &EncoderPredictor, p: &[f32], w: &mut EncoderWork, s: &[f32], lambda: f32, par: Par) -> f32 {
+fn encoder_gradient(
+    net: &EncoderPredictor,
+    p: &[f32],
+    w: &mut EncoderWork,
+    s: &[f32],
+    lambda: f32,
+    par: Par,
+) -> f32 {
     let (enc, pred) = (&net.encoder, &net.predictor);
     let b = s.len() / enc.l1.inp;
     let d = enc.l3.out;
@@ -380,7 +411,16 @@ fn encoder_gradient(net: &EncoderPredictor, p: &[f32], w: &mut EncoderWork, s: &
         let h = mean_bandwidth(&w.enc_s.z, &w.pred.out, b);
         let mmd = mmd2_forward(&w.enc_s.z, &w.pred.out, d, h, &mut w.mmd, par);
         loss += lambda * mmd;
-        mmd2_backward(&w.enc_s.z, &w.pred.out, d, &mut w.mmd, lambda, &mut w.dz, &mut w.dzhat, par);
+        mmd2_backward(
+            &w.enc_s.z,
+            &w.pred.out,
+            d,
+            &mut w.mmd,
+            lambda,
+            &mut w.dz,
+            &mut w.dzhat,
+            par,
+        );
     }
     w.grad.fill(0.0);
     pred.backward(p, Some(&mut w.grad), &mut w.pred, &w.dzhat, true, par);
@@ -421,7 +461,13 @@ fn control_step(
         let e = normal.sample(&mut rng).clamp(-tc.noise_clip, tc.noise_clip);
         *na = (pa + e).clamp(-1.0, 1.0);
     }
-    pred.forward(&ep.target, &w.enc_target.z, &w.next_action, &mut w.pred_target, par);
+    pred.forward(
+        &ep.target,
+        &w.enc_target.z,
+        &w.next_action,
+        &mut w.pred_target,
+        par,
+    );
     let [c0, c1] = critics;
     let [t0, t1] = &mut w.critics;
     let (zt, zsat, na) = (&w.enc_target.z, &w.pred_target.out, &w.next_action);
@@ -437,7 +483,11 @@ fn control_step(
 
     // 4. Critic regression on Q_i(s, a, z_s, ẑ), the two critics side by side.
     let (zs, zsa, y) = (&w.zs, &w.zsa, &w.y);
-    let fit = |c: &mut Trainable, tape: &mut CriticTape<f32>, g: &mut Vec<f32>, dq: &mut Vec<f32>, p: Par| {
+    let fit = |c: &mut Trainable,
+               tape: &mut CriticTape<f32>,
+               g: &mut Vec<f32>,
+               dq: &mut Vec<f32>,
+               p: Par| {
         critic_net.forward(&c.params, s, a, zs, zsa, tape, p);
         let mut sq = 0.0;
         for ((dv, &q), &yv) in dq.iter_mut().zip(&tape.q).zip(y) {
@@ -450,7 +500,11 @@ fn control_step(
         sq / b as f32
     };
     let ([g0, g1], [d0, d1]) = (&mut w.critic_grads, &mut w.dq);
-    let losses = both(threads, |p| fit(c0, t0, g0, d0, p), |p| fit(c1, t1, g1, d1, p));
+    let losses = both(
+        threads,
+        |p| fit(c0, t0, g0, d0, p),
+        |p| fit(c1, t1, g1, d1, p),
+    );
     let losses = [losses.0, losses.1];
     let q1 = &t0.q;
     let mut stats = UpdateStats {
@@ -479,7 +533,14 @@ fn control_step(
             }
         }
         w.actor_grad.fill(0.0);
-        actor_net.backward(&actor.params, &mut w.actor_grad, s, &mut w.actor_pi, &w.da, par);
+        actor_net.backward(
+            &actor.params,
+            &mut w.actor_grad,
+            s,
+            &mut w.actor_pi,
+            &w.da,
+            par,
+        );
         actor.adam.step(&mut actor.params, &w.actor_grad);
     }
     stats

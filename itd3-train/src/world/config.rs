@@ -51,6 +51,9 @@ pub struct RobotConfig {
     pub radius: f32,
     /// Control period (s).
     pub dt: f32,
+    /// Linear speed at the policy's action −1 (m/s): `-max_linear` for the paper's symmetric
+    /// range, 0 for a forward-only robot (the built-in world's choice, see `Default`).
+    pub min_linear: f32,
     /// Largest linear speed (m/s): the policy's action 1.0.
     pub max_linear: f32,
     /// Largest turn rate (rad/s): the policy's action 1.0.
@@ -197,7 +200,11 @@ fn check(field: &str, v: f32, min: f32, allow_equal: bool) -> Result<(), WorldEr
 }
 
 impl Default for WorldConfig {
-    /// The built-in world: a 10 m × 10 m room, two offset 4 m internal walls forming a corridor
+    /// The built-in world. Its robot drives forward only (`min_linear = 0`): with the paper's
+    /// symmetric ±1 m/s the action 0 means standing still, and our policies kept settling into
+    /// that fixed point (the observation holds the previous action, so a stopped robot sees an
+    /// unchanging state); set `min_linear = -1` in a world file for the paper's range.
+    /// A 10 m × 10 m room, two offset 4 m internal walls forming a corridor
     /// between them (after the paper's figure 5), 6 random circular obstacles, starts and goals
     /// anywhere free. Each wall can be passed on either side, so a memoryless policy that only
     /// sees 3.5 m around it is not trapped behind one.
@@ -230,6 +237,7 @@ impl Default for WorldConfig {
             robot: RobotConfig {
                 radius: 0.2,
                 dt: 0.1,
+                min_linear: 0.0,
                 max_linear: 1.0,
                 max_angular: 1.0,
             },
@@ -295,6 +303,7 @@ impl WorldConfig {
             max_range: self.sensor.max_range,
             goal_distance_scale: self.sensor.goal_distance_scale,
             bounds: ActionBounds {
+                min_linear: self.robot.min_linear,
                 max_linear: self.robot.max_linear,
                 max_angular: self.robot.max_angular,
             },
@@ -380,6 +389,13 @@ impl WorldConfig {
         check("robot.radius", self.robot.radius, 0.0, false)?;
         check("robot.dt", self.robot.dt, 0.0, false)?;
         check("robot.max_linear", self.robot.max_linear, 0.0, false)?;
+        let min_lin = self.robot.min_linear;
+        if !(min_lin.is_finite() && min_lin < self.robot.max_linear) {
+            return Err(invalid(
+                "robot.min_linear",
+                format!("must be finite and below max_linear, got {min_lin}"),
+            ));
+        }
         check("robot.max_angular", self.robot.max_angular, 0.0, false)?;
         if self.sensor.beams == 0 || self.sensor.beams > 1024 {
             return Err(invalid(

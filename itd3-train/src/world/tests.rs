@@ -111,7 +111,7 @@ fn a_go_to_goal_law_reaches_the_goal_in_an_empty_room() {
         while outcome == Outcome::Running {
             let (c, s) = (obs[spec.beams + 1], obs[spec.beams + 2]);
             let bearing = s.atan2(c);
-            let action = [c.max(0.0), (2.0 * bearing).clamp(-1.0, 1.0)];
+            let action = [2.0 * c.max(0.0) - 1.0, (2.0 * bearing).clamp(-1.0, 1.0)];
             let step = w.step(&action, &mut obs);
             total += step.reward;
             outcome = step.outcome;
@@ -202,6 +202,10 @@ fn example_worlds_load_and_default_file_is_the_built_in_world() {
     assert!(n >= 3);
     let default = WorldConfig::from_path(&worlds_dir().join("default.toml")).unwrap();
     assert_eq!(default, WorldConfig::default());
+    assert_eq!(
+        NavWorld::default_world().obs_spec(),
+        &itd3_core::ObsSpec::DEFAULT
+    );
     // TOML round trip
     let back: WorldConfig = toml::from_str(&WorldConfig::default().to_toml()).unwrap();
     assert_eq!(back, WorldConfig::default());
@@ -266,6 +270,7 @@ fn every_world_file_error_names_the_field() {
             "robot.max_linear",
         ),
         (err_of(|c| c.robot.max_angular = -1.0), "robot.max_angular"),
+        (err_of(|c| c.robot.min_linear = 2.0), "robot.min_linear"),
         (err_of(|c| c.sensor.beams = 0), "sensor.beams"),
         (err_of(|c| c.sensor.max_range = 0.0), "sensor.max_range"),
         (err_of(|c| c.sensor.noise_std = -0.1), "sensor.noise_std"),
