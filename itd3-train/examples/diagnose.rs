@@ -31,8 +31,10 @@ fn main() {
             let mv: f32 = tail.iter().map(|x| x[0]).sum::<f32>() / 50.0;
             let mw: f32 = tail.iter().map(|x| x[1]).sum::<f32>() / 50.0;
             let d = (world.goal() - world.pose().position).norm();
+            let b = world.obs_spec().beams;
+            let bearing = obs[b + 2].atan2(obs[b + 1]).to_degrees();
             let near = world.ranges().iter().cloned().fold(f32::INFINITY, f32::min);
-            println!("episode {k}: goal distance {d:.2} m, nearest obstacle {near:.2} m, last-50 mean action v {mv:.2} w {mw:.2}");
+            println!("episode {k}: goal distance {d:.2} m at bearing {bearing:.0}°, nearest obstacle {near:.2} m, last-50 mean action v {mv:.2} w {mw:.2}");
         }
     }
 }

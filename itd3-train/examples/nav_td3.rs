@@ -37,6 +37,7 @@ fn main() {
         .expect("pool");
     pool.install(|| {
         let agent = Td3::new(world.obs_dim(), 2, td3, seed, threads);
+        let obs_spec = *world.obs_spec();
         let mut t = Trainer::new(cfg, agent, world, None, LoopState::default());
         while !t.finished() {
             if let Some(r) = t.step() {
@@ -47,5 +48,9 @@ fn main() {
                 );
             }
         }
+        let out = std::env::temp_dir().join("nav_td3.itd3");
+        let bytes = itd3_train::export::weight_file(&t.agent, &obs_spec, itd3_core::Encoding::F32).expect("export");
+        std::fs::write(&out, bytes).expect("write");
+        println!("wrote {}", out.display());
     });
 }

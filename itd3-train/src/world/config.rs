@@ -259,7 +259,7 @@ impl Default for WorldConfig {
                 proximity: 2.0,
                 proximity_distance: 0.3,
                 turn: 0.05,
-                step: 0.0,
+                step: 0.1,
             },
         }
     }
