@@ -315,6 +315,47 @@ mod tests {
     }
 
     #[test]
+    fn a_short_itd3_run_improves_over_the_untrained_policy() {
+        use crate::itd3::{Itd3, Itd3Config};
+        use crate::world::NavWorld;
+        let world = NavWorld::default_world();
+        let n = crate::env::Env::obs_dim(&world);
+        let cfg = TrainConfig {
+            total_steps: 8_000,
+            warmup_steps: 1_000,
+            eval_every: 8_000,
+            eval_episodes: 1,
+            ..TrainConfig::default()
+        };
+        let agent_cfg = Itd3Config {
+            td3: Td3Config {
+                hidden: 32,
+                batch_size: 64,
+                ..Td3Config::default()
+            },
+            latent: 16,
+            ..Itd3Config::default()
+        };
+        let agent = Itd3::new(n, 2, agent_cfg, 0, 1);
+        let mut t = Trainer::new(cfg, agent, world, None, LoopState::default());
+        let before = t.evaluate(40, 7);
+        while !t.finished() {
+            t.step();
+        }
+        let after = t.evaluate(40, 7);
+        println!(
+            "held-out return {:.1} → {:.1}",
+            before.mean_return, after.mean_return
+        );
+        assert!(
+            after.mean_return > before.mean_return + 20.0,
+            "held-out return {:.1} → {:.1}",
+            before.mean_return,
+            after.mean_return
+        );
+    }
+
+    #[test]
     fn rows_arrive_every_eval_interval_and_runs_are_reproducible() {
         let mut a = short_run(1000);
         let mut rows = Vec::new();
