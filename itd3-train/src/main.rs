@@ -75,7 +75,8 @@ struct TrainArgs {
     /// Held-out episodes of the final evaluation.
     #[arg(long, default_value_t = 1000)]
     final_episodes: usize,
-    /// Run directory (default: runs/<algo>-<preset>-seed<seed>).
+    /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
+    /// an existing run directory is never overwritten.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Continue the run in this directory from its checkpoint (other flags are ignored).
@@ -236,13 +237,24 @@ fn train(args: TrainArgs) -> Result<(RunDir, EvalReport), RunError> {
             cfg.train.seed = args.seed;
             cfg.train.eval_every = args.eval_every.max(1);
             cfg.train.eval_episodes = args.eval_episodes;
+            // without --out: runs/<algo>-<preset>-seed<seed>, or -2, -3, … if that run exists
             let out = args.out.clone().unwrap_or_else(|| {
-                PathBuf::from(format!(
+                let base = format!(
                     "runs/{}-{}-seed{}",
                     cfg.algo.name(),
                     cfg.preset.preset().name(),
                     cfg.train.seed
-                ))
+                );
+                (1..)
+                    .map(|k| {
+                        if k == 1 {
+                            PathBuf::from(&base)
+                        } else {
+                            PathBuf::from(format!("{base}-{k}"))
+                        }
+                    })
+                    .find(|p| !p.join("config.toml").exists())
+                    .unwrap_or_else(|| PathBuf::from(&base))
             });
             let dir = create_run_dir(&out)?;
             write_config(&dir.config(), &cfg)?;

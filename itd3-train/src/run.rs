@@ -431,3 +431,84 @@ pub fn write_config(path: &Path, cfg: &RunConfig) -> Result<(), RunError> {
     let text = toml::to_string(cfg).map_err(|e| RunError::Weights(e.to_string()))?;
     write_atomic(path, text.as_bytes())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::train::Trainer;
+
+    fn tiny_config() -> RunConfig {
+        let mut cfg = RunConfig::new(Algo::Itd3, PresetName::Compact, WorldConfig::default());
+        cfg.threads = 1;
+        cfg.agent.td3.hidden = 16;
+        cfg.agent.td3.batch_size = 32;
+        cfg.agent.latent = 8;
+        cfg.train.total_steps = 1_200;
+        cfg.train.warmup_steps = 300;
+        cfg.train.eval_every = 400;
+        cfg.train.eval_episodes = 1;
+        cfg
+    }
+
+    #[test]
+    fn a_checkpoint_round_trip_resumes_where_the_run_stopped() {
+        let cfg = tiny_config();
+        let world = NavWorld::new(cfg.world.clone()).unwrap();
+        let n = obs_dim(&cfg.world);
+        let mut t = Trainer::new(
+            cfg.train,
+            AnyAgent::new(&cfg, n),
+            world.clone(),
+            None,
+            LoopState::default(),
+        );
+        while t.state.step < 700 {
+            t.step();
+        }
+        let ck = Checkpoint {
+            config: cfg.clone(),
+            agent: t.agent.snapshot(),
+            state: t.state.clone(),
+            replay: t.replay.clone(),
+        };
+        let dir = std::env::temp_dir().join(format!("itd3-ck-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("checkpoint.bin");
+        write_checkpoint(&path, &ck).unwrap();
+        assert!(
+            !path.with_extension("tmp").exists(),
+            "the temporary file was renamed"
+        );
+        let back = read_checkpoint(&path).unwrap();
+        assert_eq!(back.config, cfg);
+        let mut agent = AnyAgent::new(&cfg, n);
+        agent.restore(back.agent).unwrap();
+        let obs = vec![0.3; n];
+        let (mut a1, mut a2) = ([0.0f32; 2], [0.0f32; 2]);
+        t.agent.act(&obs, &mut a1);
+        agent.act(&obs, &mut a2);
+        assert_eq!(a1, a2, "restored agent acts identically");
+        let mut resumed = Trainer::new(cfg.train, agent, world, Some(back.replay), back.state);
+        assert_eq!(resumed.state.step, 700);
+        assert_eq!(resumed.replay.len(), t.replay.len());
+        while !resumed.finished() {
+            resumed.step();
+        }
+        assert_eq!(resumed.state.metrics.len(), 3);
+        // a damaged checkpoint is refused with a sentence, not a panic
+        let mut bytes = std::fs::read(&path).unwrap();
+        bytes.truncate(bytes.len() / 2);
+        std::fs::write(&path, &bytes).unwrap();
+        let e = read_checkpoint(&path)
+            .err()
+            .expect("truncated checkpoint")
+            .to_string();
+        assert!(e.contains("not a valid checkpoint"), "{e}");
+        // a checkpoint of another architecture is refused
+        let mut td3_cfg = cfg.clone();
+        td3_cfg.algo = Algo::Td3;
+        let mut td3 = AnyAgent::new(&td3_cfg, n);
+        assert!(td3.restore(ck.agent).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
