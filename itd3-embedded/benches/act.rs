@@ -2,35 +2,14 @@
 //! deterministic pseudo-random; the speed does not depend on their values).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use itd3_core::weights::{encode, LayerParams};
+use itd3_core::weights::synthetic;
 use itd3_core::{Arch, Encoding, ModelSpec, ObsSpec, Preset};
 use itd3_embedded::Policy;
 use std::hint::black_box;
 
 fn file(model: &ModelSpec, encoding: Encoding) -> &'static [u8] {
-    let mut seed = 1u32;
-    let mut next = move || {
-        seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-        ((seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5) * 0.2
-    };
-    let params: Vec<(Vec<f32>, Vec<f32>)> = (0..model.layer_count())
-        .map(|i| {
-            let s = model.layer(i);
-            (
-                (0..s.out * s.inp).map(|_| next()).collect(),
-                (0..s.out).map(|_| next()).collect(),
-            )
-        })
-        .collect();
-    let layers: Vec<LayerParams<'_>> = params
-        .iter()
-        .map(|(w, b)| LayerParams { weight: w, bias: b })
-        .collect();
-    Box::leak(
-        encode(model, &ObsSpec::DEFAULT, encoding, &layers)
-            .unwrap()
-            .into_boxed_slice(),
-    )
+    let bytes = synthetic(model, &ObsSpec::DEFAULT, encoding, 1, 0.2).expect("valid model");
+    Box::leak(bytes.into_boxed_slice())
 }
 
 fn bench_act(c: &mut Criterion) {

@@ -219,33 +219,12 @@ impl CopyChecked for [f32] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use itd3_core::weights::{encode, LayerParams};
+    use itd3_core::weights::synthetic;
     use itd3_core::{Encoding, Preset};
 
     fn file(model: &ModelSpec, scale: f32) -> &'static [u8] {
-        let mut seed = 7u32;
-        let mut next = move || {
-            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            ((seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5) * scale
-        };
-        let params: Vec<(Vec<f32>, Vec<f32>)> = (0..model.layer_count())
-            .map(|i| {
-                let s = model.layer(i);
-                (
-                    (0..s.out * s.inp).map(|_| next()).collect(),
-                    (0..s.out).map(|_| next()).collect(),
-                )
-            })
-            .collect();
-        let layers: Vec<LayerParams<'_>> = params
-            .iter()
-            .map(|(w, b)| LayerParams { weight: w, bias: b })
-            .collect();
-        Box::leak(
-            encode(model, &ObsSpec::DEFAULT, Encoding::F32, &layers)
-                .unwrap()
-                .into_boxed_slice(),
-        )
+        let bytes = synthetic(model, &ObsSpec::DEFAULT, Encoding::F32, 7, scale).unwrap();
+        Box::leak(bytes.into_boxed_slice())
     }
 
     const MODEL: ModelSpec = ModelSpec::new(Arch::Itd3, Preset::Compact, 29);

@@ -1,15 +1,21 @@
-//! Times TD3 updates at the paper's widths without criterion's overhead:
-//! `cargo run -p itd3-train --release --example update_probe -- [threads]`.
+//! Times TD3 or ITD3 updates at batch 256 without criterion's overhead:
+//! `cargo run -p itd3-train --release --example update_probe -- [itd3|td3] [paper|compact] [threads]`.
 use itd3_train::agent::Agent;
+use itd3_train::itd3::{Itd3, Itd3Config};
 use itd3_train::replay::Batch;
-use itd3_train::td3::{Td3, Td3Config};
+use itd3_train::td3::Td3;
 use std::time::Instant;
 
 fn main() {
-    let threads = std::env::args()
-        .nth(1)
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1);
+    let mut args = std::env::args().skip(1);
+    let algo = args.next().unwrap_or_else(|| "itd3".into());
+    let preset = args.next().unwrap_or_else(|| "compact".into());
+    let threads: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(2);
+    let mut cfg = Itd3Config::default();
+    if preset == "compact" {
+        cfg.td3.hidden = 64;
+        cfg.latent = 64;
+    }
     let mut b = Batch::new(256, 29, 2);
     for (i, v) in b.obs.iter_mut().enumerate() {
         *v = ((i * 7) % 13) as f32 * 0.1 - 0.6;
@@ -18,16 +24,23 @@ fn main() {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
-        .expect("thread pool");
+        .expect("pool");
     pool.install(|| {
-        let mut agent = Td3::new(29, 2, Td3Config::default(), 0, threads);
+        let mut agent: Box<dyn Agent> = if algo == "td3" {
+            Box::new(Td3::new(29, 2, cfg.td3, 0, threads))
+        } else {
+            Box::new(Itd3::new(29, 2, cfg, 0, threads))
+        };
+        let n = if preset == "compact" { 2000 } else { 200 };
         let t = Instant::now();
-        for _ in 0..500 {
+        for _ in 0..n {
             agent.update(&b);
         }
+        let dt = t.elapsed().as_secs_f64() / n as f64;
         println!(
-            "{:.2} ms/update on {threads} thread(s)",
-            t.elapsed().as_secs_f64() / 500.0 * 1e3
+            "{algo} {preset}: {:.2} ms/update, {:.0} updates/s on {threads} thread(s)",
+            dt * 1e3,
+            1.0 / dt
         );
     });
 }

@@ -113,3 +113,32 @@ pub fn encode(
     WeightFile::decode(&bytes)?;
     Ok(bytes)
 }
+
+/// A weight file of deterministic pseudo-random weights uniform in `±scale/2` (an LCG seeded
+/// with `seed`), for tests, benches and fuzz seeds where the values do not matter.
+pub fn synthetic(
+    model: &ModelSpec,
+    obs: &ObsSpec,
+    encoding: Encoding,
+    seed: u32,
+    scale: f32,
+) -> Result<Vec<u8>, WeightError> {
+    let mut state = seed;
+    let mut next = move || {
+        state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        ((state >> 8) as f32 / (1u32 << 24) as f32 - 0.5) * scale
+    };
+    let params: Vec<(Vec<f32>, Vec<f32>)> = (0..model.layer_count())
+        .map(|i| {
+            let s = model.layer(i);
+            let w = (0..s.out * s.inp).map(|_| next()).collect();
+            let b = (0..s.out).map(|_| next()).collect();
+            (w, b)
+        })
+        .collect();
+    let layers: Vec<LayerParams<'_>> = params
+        .iter()
+        .map(|(w, b)| LayerParams { weight: w, bias: b })
+        .collect();
+    encode(model, obs, encoding, &layers)
+}

@@ -26,7 +26,7 @@ mod encode;
 
 pub use crc::crc32;
 #[cfg(any(feature = "alloc", test))]
-pub use encode::{encode, encode_raw, LayerParams};
+pub use encode::{encode, encode_raw, synthetic, LayerParams};
 pub use error::WeightError;
 
 use serde::{Deserialize, Serialize};
