@@ -11,8 +11,8 @@ fn main() {
     let path = args.next().expect("weight file");
     let episodes: u64 = args.next().and_then(|s| s.parse().ok()).unwrap_or(50);
     let mut world = NavWorld::default_world();
-    let mut policy =
-        RuntimePolicy::load(std::fs::read(path).expect("read"), world.obs_spec()).expect("load");
+    let bytes = std::fs::read(path).expect("read");
+    let mut policy = RuntimePolicy::load(&bytes, world.obs_spec()).expect("load");
     let mut obs = vec![0.0; world.obs_dim()];
     let mut a = [0.0f32; 2];
     for k in 0..episodes {

@@ -363,8 +363,8 @@ fn finish_run(
             source,
         })
     };
-    let f32_report = evaluate_file(read(Encoding::F32)?, &cfg.world, n, 0)?;
-    let int8_report = evaluate_file(read(Encoding::Int8)?, &cfg.world, n, 0)?;
+    let f32_report = evaluate_file(&read(Encoding::F32)?, &cfg.world, n, 0)?;
+    let int8_report = evaluate_file(&read(Encoding::Int8)?, &cfg.world, n, 0)?;
     let mut plots = draw_run(&dir.plots(), rows).unwrap_or_else(|e| {
         eprintln!("warning: plots not drawn: {e}");
         Vec::new()
@@ -372,7 +372,7 @@ fn finish_run(
     // trajectories of six held-out episodes, through the runtime
     let mut env = NavWorld::new(cfg.world.clone())?;
     let bytes = read(Encoding::F32)?;
-    let mut policy = itd3_train::run::RuntimePolicy::load(bytes, &obs)?;
+    let mut policy = itd3_train::run::RuntimePolicy::load(&bytes, &obs)?;
     let mut traces: Vec<EpisodeTrace> = Vec::new();
     evaluate(&mut policy, &mut env, 6, 0, |k, w, outcome| {
         if traces.len() <= k {
@@ -438,7 +438,7 @@ fn eval(args: EvalArgs) -> Result<(), RunError> {
         path: args.weights.display().to_string(),
         source,
     })?;
-    let r = evaluate_file(bytes, &world, args.episodes, args.seed)?;
+    let r = evaluate_file(&bytes, &world, args.episodes, args.seed)?;
     if args.json {
         let j = EvalJson {
             success_rate: r.success_rate,
@@ -522,7 +522,7 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
                         }
                     })?;
                     let world = load_world(&args.world)?;
-                    let r = evaluate_file(bytes, &world, args.final_episodes, 0)?;
+                    let r = evaluate_file(&bytes, &world, args.final_episodes, 0)?;
                     (dir, r)
                 }
                 Ok(_) => train(TrainArgs {

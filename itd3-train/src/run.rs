@@ -345,15 +345,18 @@ pub fn write_metrics(path: &Path, rows: &[MetricsRow]) -> Result<(), RunError> {
     write_atomic(path, s.as_bytes())
 }
 
+/// Floats of runtime scratch the trainer's evaluation allows: any preset up to widths of about
+/// 1,000 fits.
+const EVAL_SCRATCH: usize = 8192;
+
 /// A weight file evaluated through `itd3-embedded`, the code that runs on the robot.
-pub struct RuntimePolicy {
-    runtime: itd3_embedded::Policy<'static, 8192>,
+pub struct RuntimePolicy<'a> {
+    runtime: itd3_embedded::Policy<'a, EVAL_SCRATCH>,
 }
 
-impl RuntimePolicy {
+impl<'a> RuntimePolicy<'a> {
     /// Loads a weight file, requiring the world's observation spec.
-    pub fn load(bytes: Vec<u8>, obs: &ObsSpec) -> Result<Self, RunError> {
-        let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+    pub fn load(bytes: &'a [u8], obs: &ObsSpec) -> Result<Self, RunError> {
         let runtime =
             itd3_embedded::Policy::new(bytes).map_err(|e| RunError::Weights(e.to_string()))?;
         if runtime.obs_spec() != obs {
@@ -367,7 +370,7 @@ impl RuntimePolicy {
     }
 }
 
-impl Policy for RuntimePolicy {
+impl Policy for RuntimePolicy<'_> {
     fn act(&mut self, obs: &[f32], action: &mut [f32]) {
         let a = self.runtime.act(obs);
         action[..2].copy_from_slice(&a.normalized);
@@ -376,7 +379,7 @@ impl Policy for RuntimePolicy {
 
 /// Evaluates a weight file through the runtime on held-out episodes of a world.
 pub fn evaluate_file(
-    bytes: Vec<u8>,
+    bytes: &[u8],
     world: &WorldConfig,
     episodes: usize,
     seed: u64,
