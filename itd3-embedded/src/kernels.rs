@@ -67,7 +67,9 @@ pub fn dense(layer: &DenseLayer<'_>, x: &[f32], y: &mut [f32]) {
     let bias = layer.bias.chunks_exact(4);
     match layer.weights {
         LayerWeights::F32(w) => {
-            for ((yo, row), b) in y.iter_mut().zip(w.chunks_exact(4 * inp.max(1))).zip(bias) {
+            // `.max(4)` after the product: provably non-zero, so `chunks_exact` cannot panic
+            let row_bytes = inp.wrapping_mul(4).max(4);
+            for ((yo, row), b) in y.iter_mut().zip(w.chunks_exact(row_bytes)).zip(bias) {
                 *yo = f32_at(b) + dot_f32(row, x);
             }
         }
