@@ -113,46 +113,44 @@ impl<'a, const N: usize> Policy<'a, N> {
         }
     }
 
-    /// The network on the observation at the end of the scratch.
+    /// The network on the observation at the end of the scratch; the stop action if the
+    /// output is not finite (or, unreachably after validation, the scratch does not fit).
     fn run(&mut self) -> Action {
-        let (h, d, m) = (self.model.hidden, self.model.latent, self.model.act_dim);
-        let act_floats = self.model.activation_floats();
-        let Some((acts, rest)) = self.scratch.split_at_mut_checked(act_floats) else {
-            return Action::default();
-        };
-        let Some(obs) = rest.get(..self.model.obs_dim) else {
-            return Action::default();
-        };
-        let l = &self.layers;
-        let out = match self.model.arch {
+        let normalized = self.forward().unwrap_or([0.0; 2]);
+        Action {
+            normalized,
+            velocity: self.obs_spec.bounds.scale(normalized),
+        }
+    }
+
+    /// The layers in order; every slice is carved without a panicking operation.
+    fn forward(&mut self) -> Option<[f32; 2]> {
+        let Self {
+            model,
+            layers: l,
+            scratch,
+            ..
+        } = self;
+        let (h, d, m) = (model.hidden, model.latent, model.act_dim);
+        let mut rest: &mut [f32] = scratch;
+        let acts = carve(&mut rest, model.activation_floats())?;
+        let obs = carve(&mut rest, model.obs_dim)?;
+        let mut acts: &mut [f32] = acts;
+        let out = match model.arch {
             Arch::Td3 => {
-                let Some((a, rest)) = acts.split_at_mut_checked(h) else {
-                    return Action::default();
-                };
-                let Some((b, out)) = rest.split_at_mut_checked(h) else {
-                    return Action::default();
-                };
+                // scratch: a (h) | b (h) | out (m)
+                let (a, b) = (carve(&mut acts, h)?, carve(&mut acts, h)?);
                 layer(&l[0], obs, a);
                 relu(a);
                 layer(&l[1], a, b);
                 relu(b);
-                layer(&l[2], b, out);
-                out
+                layer(&l[2], b, acts);
+                acts
             }
             Arch::Itd3 => {
                 // scratch: z (d) | cat (h + d) | a (h) | b (h) | out (m)
-                let Some((z, rest)) = acts.split_at_mut_checked(d) else {
-                    return Action::default();
-                };
-                let Some((cat, rest)) = rest.split_at_mut_checked(h + d) else {
-                    return Action::default();
-                };
-                let Some((a, rest)) = rest.split_at_mut_checked(h) else {
-                    return Action::default();
-                };
-                let Some((b, out)) = rest.split_at_mut_checked(h) else {
-                    return Action::default();
-                };
+                let (z, cat) = (carve(&mut acts, d)?, carve(&mut acts, h + d)?);
+                let (a, b) = (carve(&mut acts, h)?, carve(&mut acts, h)?);
                 // encoder: z = AvgL1Norm(W3 relu(W2 relu(W1 s)))
                 layer(&l[0], obs, a);
                 relu(a);
@@ -161,37 +159,36 @@ impl<'a, const N: usize> Policy<'a, N> {
                 layer(&l[2], b, z);
                 math::avg_l1_norm(z);
                 // actor: tanh(A3 relu(A2 relu(A1 [AvgL1Norm(A0 s), z])))
-                let Some((head, tail)) = cat.split_at_mut_checked(h) else {
-                    return Action::default();
-                };
+                let (head, tail) = cat.split_at_mut_checked(h)?;
                 layer(&l[3], obs, head);
                 math::avg_l1_norm(head);
-                tail.copy_from_slice_checked(z);
+                for (t, &zv) in tail.iter_mut().zip(z.iter()) {
+                    *t = zv;
+                }
                 layer(&l[4], cat, a);
                 relu(a);
                 layer(&l[5], a, b);
                 relu(b);
-                layer(&l[6], b, out);
-                out
+                layer(&l[6], b, acts);
+                acts
             }
         };
-        let out = match out.get_mut(..m) {
-            Some(o) => o,
-            None => return Action::default(),
-        };
+        let out = out.get_mut(..m)?;
         tanh(out);
         let mut normalized = [0.0f32; 2];
         for (n, &o) in normalized.iter_mut().zip(out.iter()) {
             *n = if o.is_finite() { clamp_unit(o) } else { 0.0 };
         }
-        if normalized.iter().any(|v| !v.is_finite()) {
-            normalized = [0.0; 2];
-        }
-        Action {
-            normalized,
-            velocity: self.obs_spec.bounds.scale(normalized),
-        }
+        Some(normalized)
     }
+}
+
+/// Takes the next `n` floats off the front of `rest`; `None` if fewer are left.
+#[inline(always)]
+fn carve<'s>(rest: &mut &'s mut [f32], n: usize) -> Option<&'s mut [f32]> {
+    let (head, tail) = core::mem::take(rest).split_at_mut_checked(n)?;
+    *rest = tail;
+    Some(head)
 }
 
 /// A layer if present (always, after validation).
@@ -199,20 +196,6 @@ impl<'a, const N: usize> Policy<'a, N> {
 fn layer(l: &Option<DenseLayer<'_>>, x: &[f32], y: &mut [f32]) {
     if let Some(l) = l {
         dense(l, x, y);
-    }
-}
-
-/// `copy_from_slice` without its length panic.
-trait CopyChecked {
-    fn copy_from_slice_checked(&mut self, src: &[f32]);
-}
-
-impl CopyChecked for [f32] {
-    #[inline(always)]
-    fn copy_from_slice_checked(&mut self, src: &[f32]) {
-        for (d, &s) in self.iter_mut().zip(src) {
-            *d = s;
-        }
     }
 }
 
