@@ -221,7 +221,7 @@ fn train(args: TrainArgs) -> Result<(RunDir, EvalReport), RunError> {
             let cfg = read_config(&dir.config())?;
             let ck = read_checkpoint(&dir.checkpoint())?;
             if ck.config != cfg {
-                return Err(RunError::Weights(format!(
+                return Err(RunError::Run(format!(
                     "{} does not match the checkpoint's configuration",
                     dir.config().display()
                 )));
@@ -264,7 +264,7 @@ fn train(args: TrainArgs) -> Result<(RunDir, EvalReport), RunError> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(cfg.threads)
         .build()
-        .map_err(|e| RunError::Weights(e.to_string()))?;
+        .map_err(|e| RunError::Run(format!("cannot start {} threads: {e}", cfg.threads)))?;
     pool.install(|| run_training(&dir, &cfg, checkpoint, args.quiet))
         .map(|report| (dir, report))
 }
@@ -279,7 +279,7 @@ fn run_training(
     let mut agent = AnyAgent::new(cfg, obs_dim(&cfg.world));
     let (replay, state) = match checkpoint {
         Some(ck) => {
-            agent.restore(ck.agent).map_err(RunError::Weights)?;
+            agent.restore(ck.agent).map_err(RunError::Run)?;
             (Some(ck.replay), ck.state)
         }
         None => (None, LoopState::default()),
@@ -467,7 +467,7 @@ fn export(args: ExportArgs) -> Result<(), RunError> {
     let dir = RunDir(args.checkpoint.clone());
     let ck = read_checkpoint(&dir.checkpoint())?;
     let mut agent = AnyAgent::new(&ck.config, obs_dim(&ck.config.world));
-    agent.restore(ck.agent).map_err(RunError::Weights)?;
+    agent.restore(ck.agent).map_err(RunError::Run)?;
     let enc = if args.int8 {
         Encoding::Int8
     } else {
@@ -587,7 +587,7 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
         "Held-out success rate (mean, min-max over seeds)",
         &curves,
     )
-    .map_err(RunError::Weights)?;
+    .map_err(RunError::Run)?;
     let md = format!(
         "{table}\n{} steps per run, {} held-out episodes each; {:.0} s in all.\n",
         args.steps,

@@ -147,6 +147,10 @@ pub enum RunError {
     /// A weight file could not be written or used.
     #[error("weight file: {0}")]
     Weights(String),
+    /// A run, checkpoint or configuration problem not covered above (a checkpoint from another
+    /// configuration, a thread pool that cannot start, a plot that cannot be drawn).
+    #[error("{0}")]
+    Run(String),
     /// The run directory exists already.
     #[error("run directory {0} already exists; pass --resume {0} to continue it, or choose another --out")]
     Exists(String),
@@ -312,7 +316,8 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, RunError> {
 
 /// Writes a checkpoint atomically.
 pub fn write_checkpoint(path: &Path, ck: &Checkpoint) -> Result<(), RunError> {
-    let bytes = postcard::to_allocvec(ck).map_err(|e| RunError::Weights(e.to_string()))?;
+    let bytes = postcard::to_allocvec(ck)
+        .map_err(|e| RunError::Run(format!("cannot encode checkpoint: {e}")))?;
     write_atomic(path, &bytes)
 }
 
@@ -431,7 +436,8 @@ pub fn read_config(path: &Path) -> Result<RunConfig, RunError> {
 
 /// Writes a run's `config.toml`.
 pub fn write_config(path: &Path, cfg: &RunConfig) -> Result<(), RunError> {
-    let text = toml::to_string(cfg).map_err(|e| RunError::Weights(e.to_string()))?;
+    let text = toml::to_string(cfg)
+        .map_err(|e| RunError::Run(format!("cannot encode run configuration: {e}")))?;
     write_atomic(path, text.as_bytes())
 }
 
