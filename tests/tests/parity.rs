@@ -10,7 +10,7 @@ use itd3_train::itd3::{Itd3, Itd3Config};
 use itd3_train::replay::Batch;
 use itd3_train::td3::{Td3, Td3Config};
 use itd3_train::world::NavWorld;
-use nalgebra::{Point2, Vector2};
+use nalgebra::Point2;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
@@ -178,5 +178,4 @@ fn runtime_refuses_another_sensor_setup_and_too_little_scratch() {
         Runtime::<'static, 16>::new(file),
         Err(itd3_embedded::Error::ScratchTooSmall { .. })
     ));
-    let _ = Vector2::new(0.0f32, 0.0);
 }

@@ -306,9 +306,11 @@ impl Env for NavWorld {
     fn reset(&mut self, seed: u64, obs: &mut [f32]) {
         self.rng = StdRng::seed_from_u64(seed);
         // A validated world always has free space, so the relaxed attempts succeed unless the
-        // free space is a sliver the sampler keeps missing; then the last pose drawn stays.
-        let _placed = (0..LAYOUT_TRIES).any(|_| self.try_layout(false))
+        // free space is a sliver the sampler keeps missing; then the previous episode's start
+        // and goal are kept (try_layout only sets them on success).
+        let placed = (0..LAYOUT_TRIES).any(|_| self.try_layout(false))
             || (0..LAYOUT_TRIES).any(|_| self.try_layout(true));
+        let _ = placed;
         let (pose, goal) = (self.pose, self.goal);
         self.set_scene(pose, goal, obs);
     }
