@@ -37,7 +37,7 @@ fn run(cfg: TrainConfig, seed: u64) -> std::process::ExitCode {
             );
         }
     }
-    let final_eval = trainer.evaluate(100, 1);
+    let final_eval = trainer.evaluate(100, itd3_train::seeds::EpisodeSet::Test(1));
     println!(
         "final: mean return over 100 held-out episodes {:.1}, training wall time {:.1}s",
         final_eval.mean_return,

@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::agent::Policy;
 use crate::env::{Env, Outcome};
-use crate::seeds;
+use crate::seeds::EpisodeSet;
 
 /// Success, collision and timeout rates and mean steps to goal over held-out episodes.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -25,13 +25,22 @@ pub struct EvalReport {
     pub mean_return: f64,
 }
 
-/// Runs `episodes` held-out episodes (seeds from [`seeds::eval_episode`]) without noise.
+impl EvalReport {
+    /// True if this report should replace `other` as a run's best: more successes, then fewer
+    /// collisions, then a higher return.
+    pub fn better_than(&self, other: &EvalReport) -> bool {
+        let key = |r: &EvalReport| (r.success_rate, -r.collision_rate, r.mean_return);
+        key(self).partial_cmp(&key(other)) == Some(std::cmp::Ordering::Greater)
+    }
+}
+
+/// Runs the first `episodes` episodes of `set` without noise.
 /// `on_step(episode, env)` is called after the reset and after every step (for traces).
 pub fn evaluate<E: Env>(
     policy: &mut dyn Policy,
     env: &mut E,
     episodes: usize,
-    eval_seed: u64,
+    set: EpisodeSet,
     mut on_step: impl FnMut(usize, &E, Outcome),
 ) -> EvalReport {
     let mut obs = vec![0.0; env.obs_dim()];
@@ -39,7 +48,7 @@ pub fn evaluate<E: Env>(
     let (mut goals, mut collisions, mut timeouts) = (0usize, 0usize, 0usize);
     let (mut goal_steps, mut total_return) = (0usize, 0.0f64);
     for k in 0..episodes {
-        env.reset(seeds::eval_episode(eval_seed, k as u64), &mut obs);
+        env.reset(set.episode(k as u64), &mut obs);
         on_step(k, env, Outcome::Running);
         let mut steps = 0usize;
         loop {
@@ -75,6 +84,23 @@ pub fn evaluate<E: Env>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn better_means_more_goals_then_fewer_collisions_then_more_return() {
+        let r = |success, collision, ret| EvalReport {
+            episodes: 10,
+            success_rate: success,
+            collision_rate: collision,
+            timeout_rate: 1.0 - success - collision,
+            collision_or_timeout_rate: 1.0 - success,
+            mean_steps_to_goal: None,
+            mean_return: ret,
+        };
+        assert!(r(0.6, 0.4, 0.0).better_than(&r(0.5, 0.0, 9.0)));
+        assert!(r(0.5, 0.1, 0.0).better_than(&r(0.5, 0.2, 9.0)));
+        assert!(r(0.5, 0.1, 2.0).better_than(&r(0.5, 0.1, 1.0)));
+        assert!(!r(0.5, 0.1, 1.0).better_than(&r(0.5, 0.1, 1.0)));
+    }
     use crate::world::{NavWorld, WorldConfig};
 
     /// Heads for the goal, ignoring obstacles.
@@ -94,8 +120,20 @@ mod tests {
     fn rates_add_up_and_are_reproducible() {
         let mut world = NavWorld::default_world();
         let mut policy = GoToGoal { beams: 24 };
-        let a = evaluate(&mut policy, &mut world, 200, 0, |_, _, _| {});
-        let b = evaluate(&mut policy, &mut world, 200, 0, |_, _, _| {});
+        let a = evaluate(
+            &mut policy,
+            &mut world,
+            200,
+            EpisodeSet::Test(0),
+            |_, _, _| {},
+        );
+        let b = evaluate(
+            &mut policy,
+            &mut world,
+            200,
+            EpisodeSet::Test(0),
+            |_, _, _| {},
+        );
         assert_eq!(a, b);
         assert!((a.success_rate + a.collision_rate + a.timeout_rate - 1.0).abs() < 1e-12);
         assert!(a.success_rate > 0.2 && a.collision_rate > 0.05, "{a:?}");
@@ -108,7 +146,13 @@ mod tests {
         c.walls.clear();
         c.obstacles.count = 0;
         let mut world = NavWorld::new(c).unwrap();
-        let r = evaluate(&mut GoToGoal { beams: 24 }, &mut world, 50, 3, |_, _, _| {});
+        let r = evaluate(
+            &mut GoToGoal { beams: 24 },
+            &mut world,
+            50,
+            EpisodeSet::Test(3),
+            |_, _, _| {},
+        );
         assert_eq!(r.success_rate, 1.0);
         assert_eq!(r.collision_or_timeout_rate, 0.0);
     }

@@ -533,12 +533,15 @@ fn control_step(
             }
         }
         w.actor_grad.fill(0.0);
+        // c · mean over the batch and the action dimensions
+        let c = cfg.td3.saturation_penalty / w.da.len() as f32;
         actor_net.backward(
             &actor.params,
             &mut w.actor_grad,
             s,
             &mut w.actor_pi,
             &w.da,
+            c,
             par,
         );
         actor.adam.step(&mut actor.params, &w.actor_grad);

@@ -16,8 +16,8 @@ use faer::Par;
 use rand::Rng;
 
 use crate::nn::{
-    init_linear, relu_backward, relu_forward, tanh_backward, tanh_forward, AvgL1Norm, Linear,
-    ParamLayout, Real,
+    init_linear, relu_backward, relu_forward, tanh_backward, tanh_forward,
+    tanh_saturation_penalty_backward, AvgL1Norm, Linear, ParamLayout, Real,
 };
 
 fn zeros<T: Real>(n: usize) -> Vec<T> {
@@ -337,8 +337,10 @@ impl LatentActor {
         tanh_forward(&mut t.out);
     }
 
-    /// Adds parameter gradients for `dout = ∂L/∂a` into `g` (no gradient reaches `z`: the actor
-    /// never trains the encoder).
+    /// Adds parameter gradients for `dout = ∂L/∂a`, plus the saturation penalty `c Σ u²` on the
+    /// pre-tanh outputs `u` (`c = 0`: none), into `g` (no gradient reaches `z`: the actor never
+    /// trains the encoder).
+    #[allow(clippy::too_many_arguments)]
     pub fn backward<T: Real>(
         &self,
         p: &[T],
@@ -346,12 +348,16 @@ impl LatentActor {
         s: &[T],
         t: &mut ActorTape<T>,
         dout: &[T],
+        c: T,
         par: Par,
     ) {
         let b = t.rows;
         // differentiates tanh and A3
         t.dout.copy_from_slice(dout);
         tanh_backward(&t.out, &mut t.dout);
+        if c != T::ZERO {
+            tanh_saturation_penalty_backward(&t.out, &mut t.dout, c);
+        }
         t.dx2.fill(T::ZERO);
         self.l3
             .backward(p, Some(g), &t.x2, &t.dout, Some(&mut t.dx2), b, par);

@@ -5,6 +5,7 @@
 
 pub mod adam;
 pub mod agent;
+pub mod compare;
 pub mod env;
 pub mod eval;
 pub mod export;

@@ -5,20 +5,21 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::time::Instant;
 
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use itd3_core::Encoding;
+use itd3_train::compare::{replace_section, results_section, results_table, RunSummary};
 use itd3_train::eval::{evaluate, EvalReport};
 use itd3_train::export::weight_file;
 use itd3_train::plot::{draw_curves, draw_run, Curve};
 use itd3_train::render::{draw_episodes, EpisodeTrace};
 use itd3_train::run::{
     create_run_dir, evaluate_file, export_both, obs_dim, read_checkpoint, read_config,
-    write_checkpoint, write_config, write_metrics, Algo, AnyAgent, Checkpoint, PresetName,
-    RunConfig, RunDir, RunError,
+    write_checkpoint, write_config, write_metrics, Algo, AnyAgent, BestPolicy, Checkpoint,
+    PresetName, RunConfig, RunDir, RunError,
 };
+use itd3_train::seeds::EpisodeSet;
 use itd3_train::train::{LoopState, MetricsRow, Trainer};
 use itd3_train::world::{NavWorld, WorldConfig};
 use serde::Serialize;
@@ -66,11 +67,12 @@ struct TrainArgs {
     /// Threads for the updates.
     #[arg(long, default_value_t = 2)]
     threads: usize,
-    /// Steps between held-out evaluations, metrics rows and checkpoints.
+    /// Steps between validation evaluations, metrics rows and checkpoints.
     #[arg(long, default_value_t = 10_000)]
     eval_every: usize,
-    /// Held-out episodes per evaluation during training.
-    #[arg(long, default_value_t = 50)]
+    /// Validation episodes per evaluation during training (the best evaluation picks the
+    /// exported policy; validation episodes are never test episodes).
+    #[arg(long, default_value_t = 100)]
     eval_episodes: usize,
     /// Held-out episodes of the final evaluation.
     #[arg(long, default_value_t = 1000)]
@@ -80,8 +82,12 @@ struct TrainArgs {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Continue the run in this directory from its checkpoint (other flags are ignored).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "config")]
     resume: Option<PathBuf>,
+    /// Train the run this configuration file describes (a run directory's config.toml, to
+    /// rerun it exactly or with edited hyper-parameters); only --out and --quiet still apply.
+    #[arg(long)]
+    config: Option<PathBuf>,
     /// No progress bar (for logs).
     #[arg(long)]
     quiet: bool,
@@ -157,6 +163,14 @@ struct CompareArgs {
     /// Output directory (one run directory per algorithm and seed, plus the comparison).
     #[arg(long, default_value = "runs/compare")]
     out: PathBuf,
+    /// Runs trained at the same time (each on --threads threads).
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
+    /// Also write the results into this README, between the markers
+    /// `<!-- results:WORLD-PRESET:begin -->` and `…:end -->` (appended if missing), with the
+    /// plot copied to docs/results/ beside it.
+    #[arg(long)]
+    readme: Option<PathBuf>,
 }
 
 /// The JSON `eval --json` prints.
@@ -176,6 +190,8 @@ struct Report {
     preset: PresetName,
     seed: u64,
     steps: usize,
+    /// Step of the exported policy: the evaluation with the best validation result.
+    kept_step: usize,
     wall_seconds: f64,
     world: String,
     /// Final evaluation of the f32 weight file through itd3-embedded.
@@ -229,14 +245,20 @@ fn train(args: TrainArgs) -> Result<(RunDir, EvalReport), RunError> {
             (dir, cfg, Some(ck))
         }
         None => {
-            let world = load_world(&args.world)?;
-            let mut cfg = RunConfig::new(args.algo, args.preset, world);
-            cfg.threads = args.threads.max(1);
-            cfg.final_eval_episodes = args.final_episodes;
-            cfg.train.total_steps = args.steps;
-            cfg.train.seed = args.seed;
-            cfg.train.eval_every = args.eval_every.max(1);
-            cfg.train.eval_episodes = args.eval_episodes;
+            let cfg = match &args.config {
+                Some(path) => read_config(path)?,
+                None => {
+                    let world = load_world(&args.world)?;
+                    let mut cfg = RunConfig::new(args.algo, args.preset, world);
+                    cfg.threads = args.threads.max(1);
+                    cfg.final_eval_episodes = args.final_episodes;
+                    cfg.train.total_steps = args.steps;
+                    cfg.train.seed = args.seed;
+                    cfg.train.eval_every = args.eval_every.max(1);
+                    cfg.train.eval_episodes = args.eval_episodes;
+                    cfg
+                }
+            };
             // without --out: runs/<algo>-<preset>-seed<seed>, or -2, -3, … if that run exists
             let out = args.out.clone().unwrap_or_else(|| {
                 let base = format!(
@@ -277,12 +299,12 @@ fn run_training(
 ) -> Result<EvalReport, RunError> {
     let world = NavWorld::new(cfg.world.clone())?;
     let mut agent = AnyAgent::new(cfg, obs_dim(&cfg.world));
-    let (replay, state) = match checkpoint {
+    let (replay, state, mut best) = match checkpoint {
         Some(ck) => {
             agent.restore(ck.agent).map_err(RunError::Run)?;
-            (Some(ck.replay), ck.state)
+            (Some(ck.replay), ck.state, ck.best)
         }
-        None => (None, LoopState::default()),
+        None => (None, LoopState::default(), None),
     };
     let mut trainer = Trainer::new(cfg.train, agent, world, replay, state);
     let bar = if quiet {
@@ -314,26 +336,38 @@ fn run_training(
                 percent(row.eval.success_rate)
             ));
             if quiet {
-                log_row(&row);
+                log_row(dir, &row);
             }
+            BestPolicy::offer(&mut best, &row, &trainer.agent);
             write_metrics(&dir.metrics(), &trainer.state.metrics)?;
             let ck = Checkpoint {
                 config: cfg.clone(),
                 agent: trainer.agent.snapshot(),
                 state: trainer.state.clone(),
                 replay: trainer.replay.clone(),
+                best: best.clone(),
             };
             write_checkpoint(&dir.checkpoint(), &ck)?;
         }
     }
     bar.finish_and_clear();
     let wall = trainer.wall_seconds();
-    finish_run(dir, cfg, &trainer.agent, &trainer.state.metrics, wall)
+    // export the policy with the best validation result
+    let (kept, kept_step) = match best {
+        Some(b) => {
+            let mut a = AnyAgent::new(cfg, obs_dim(&cfg.world));
+            a.restore(b.agent).map_err(RunError::Run)?;
+            (a, b.step)
+        }
+        None => (trainer.agent, trainer.state.step),
+    };
+    finish_run(dir, cfg, &kept, kept_step, &trainer.state.metrics, wall)
 }
 
-fn log_row(r: &MetricsRow) {
+fn log_row(dir: &RunDir, r: &MetricsRow) {
     println!(
-        "step {:>8}  success {:>6}  collision {:>6}  timeout {:>6}  return {:>8.1}  critic loss {:.3}  Q {:.2}  {:.0} s",
+        "{}: step {:>8}  validation success {:>6}  collision {:>6}  timeout {:>6}  return {:>8.1}  critic loss {:.3}  Q {:.2}  {:.0} s",
+        dir.0.display(),
         r.step,
         percent(r.eval.success_rate),
         percent(r.eval.collision_rate),
@@ -350,6 +384,7 @@ fn finish_run(
     dir: &RunDir,
     cfg: &RunConfig,
     agent: &AnyAgent,
+    kept_step: usize,
     rows: &[MetricsRow],
     wall: f64,
 ) -> Result<EvalReport, RunError> {
@@ -374,14 +409,20 @@ fn finish_run(
     let bytes = read(Encoding::F32)?;
     let mut policy = itd3_train::run::RuntimePolicy::load(&bytes, &obs)?;
     let mut traces: Vec<EpisodeTrace> = Vec::new();
-    evaluate(&mut policy, &mut env, 6, 0, |k, w, outcome| {
-        if traces.len() <= k {
-            traces.push(EpisodeTrace::begin(w));
-        } else {
-            traces[k].record(w);
-            traces[k].outcome = outcome;
-        }
-    });
+    evaluate(
+        &mut policy,
+        &mut env,
+        6,
+        EpisodeSet::Test(0),
+        |k, w, outcome| {
+            if traces.len() <= k {
+                traces.push(EpisodeTrace::begin(w));
+            } else {
+                traces[k].record(w);
+                traces[k].outcome = outcome;
+            }
+        },
+    );
     let traj = dir.plots().join("trajectories.png");
     match draw_episodes(&traces, &traj) {
         Ok(()) => plots.push(traj),
@@ -392,6 +433,7 @@ fn finish_run(
         preset: cfg.preset,
         seed: cfg.train.seed,
         steps: cfg.train.total_steps,
+        kept_step,
         wall_seconds: wall,
         world: cfg.world.name.clone(),
         f32: f32_report,
@@ -400,10 +442,10 @@ fn finish_run(
     let json = serde_json::to_string_pretty(&report).unwrap_or_default();
     itd3_train::run::write_atomic(&dir.0.join("report.json"), json.as_bytes())?;
     let md = format!(
-        "# {} ({}) on `{}`, seed {}\n\n{} steps in {:.0} s of training.\n\nHeld-out evaluation over {} episodes, through itd3-embedded:\n\n\
+        "# {} ({}) on `{}`, seed {}\n\n{} steps in {:.0} s of training; the policy kept is the one from step {} (best on the validation episodes).\n\nHeld-out test evaluation over {} episodes, through itd3-embedded:\n\n\
 | encoding | success | collision | timeout | collision + timeout | mean steps to goal |\n|---|---:|---:|---:|---:|---:|\n\
 | f32 | {} | {} | {} | {} | {} |\n| int8 | {} | {} | {} | {} | {} |\n\nPaper (ROS2/Gazebo, 100 episodes): 93.14 % success, 6.84 % collision incl. timeouts, 12.91 steps.\n",
-        report.algo, cfg.preset.preset().name(), report.world, report.seed, report.steps, wall, n,
+        report.algo, cfg.preset.preset().name(), report.world, report.seed, report.steps, wall, kept_step, n,
         percent(f32_report.success_rate), percent(f32_report.collision_rate), percent(f32_report.timeout_rate),
         percent(f32_report.collision_or_timeout_rate), steps_str(f32_report.mean_steps_to_goal),
         percent(int8_report.success_rate), percent(int8_report.collision_rate), percent(int8_report.timeout_rate),
@@ -485,116 +527,143 @@ fn export(args: ExportArgs) -> Result<(), RunError> {
     Ok(())
 }
 
-fn compare(args: CompareArgs) -> Result<(), RunError> {
-    let started = Instant::now();
-    let mut table = String::from(
-        "| algorithm | seeds | success | collision | timeout | mean steps to goal |\n|---|---:|---:|---:|---:|---:|\n",
-    );
-    // per algorithm, per seed: (step, held-out success) points
-    type SeedCurves = Vec<Vec<(f64, f64)>>;
-    let mut curves_data: Vec<(Algo, SeedCurves)> = Vec::new();
-    for &algo in &args.algos {
-        let mut reports = Vec::new();
-        let mut runs = Vec::new();
-        for seed in 0..args.seeds {
-            let out = args.out.join(format!("{}-seed{seed}", algo.name()));
-            let t = TrainArgs {
-                algo,
-                preset: args.preset,
-                world: args.world.clone(),
-                steps: args.steps,
-                seed,
-                threads: args.threads,
-                final_episodes: args.final_episodes,
-                out: Some(out.clone()),
-                quiet: true,
-                ..TrainArgs::default()
-            };
-            let (dir, report) = match read_config(&out.join("config.toml")) {
-                Ok(_) if out.join("report.json").exists() => {
-                    // a finished run from an earlier compare: reuse it
-                    let dir = RunDir(out.clone());
-                    let bytes = std::fs::read(dir.weights(Encoding::F32)).map_err(|source| {
-                        RunError::Io {
-                            what: "cannot read",
-                            path: out.display().to_string(),
-                            source,
-                        }
-                    })?;
-                    let world = load_world(&args.world)?;
-                    let r = evaluate_file(&bytes, &world, args.final_episodes, 0)?;
-                    (dir, r)
-                }
-                Ok(_) => train(TrainArgs {
-                    resume: Some(out.clone()),
-                    ..t
-                })?,
-                Err(_) => train(t)?,
-            };
-            let ck = read_checkpoint(&dir.checkpoint())?;
-            runs.push(
-                ck.state
-                    .metrics
-                    .iter()
-                    .map(|r| (r.step as f64, r.eval.success_rate))
-                    .collect(),
-            );
-            reports.push(report);
+/// Trains (or resumes, or reuses when finished) the run of `algo` and `seed` in a comparison.
+fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, RunError> {
+    let out = args.out.join(format!("{}-seed{seed}", algo.name()));
+    let t = TrainArgs {
+        algo,
+        preset: args.preset,
+        world: args.world.clone(),
+        steps: args.steps,
+        seed,
+        threads: args.threads,
+        final_episodes: args.final_episodes,
+        out: Some(out.clone()),
+        quiet: true,
+        ..TrainArgs::default()
+    };
+    let (dir, report) = match read_config(&out.join("config.toml")) {
+        Ok(_) if out.join("report.json").exists() => {
+            // a finished run from an earlier compare: re-evaluate its weight file
+            let dir = RunDir(out.clone());
+            let path = dir.weights(Encoding::F32);
+            let bytes = std::fs::read(&path).map_err(|source| RunError::Io {
+                what: "cannot read",
+                path: path.display().to_string(),
+                source,
+            })?;
+            let world = load_world(&args.world)?;
+            let r = evaluate_file(&bytes, &world, args.final_episodes, 0)?;
+            (dir, r)
         }
-        let stat = |f: fn(&EvalReport) -> f64| {
-            let v: Vec<f64> = reports.iter().map(f).collect();
-            let mean = v.iter().sum::<f64>() / v.len() as f64;
-            let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>()
-                / (v.len().max(2) - 1) as f64)
-                .sqrt();
-            format!("{:.1} ± {:.1} %", 100.0 * mean, 100.0 * sd)
-        };
-        let steps: Vec<f64> = reports
+        Ok(_) => train(TrainArgs {
+            resume: Some(out.clone()),
+            ..t
+        })?,
+        Err(_) => train(t)?,
+    };
+    let ck = read_checkpoint(&dir.checkpoint())?;
+    let metrics = &ck.state.metrics;
+    println!(
+        "{}: success {}, collision {}, timeout {}",
+        out.display(),
+        percent(report.success_rate),
+        percent(report.collision_rate),
+        percent(report.timeout_rate)
+    );
+    Ok(RunSummary {
+        seed,
+        report,
+        steps: ck.state.step,
+        wall_seconds: metrics.last().map_or(0.0, |r| r.wall_seconds),
+        curve: metrics
             .iter()
-            .filter_map(|r| r.mean_steps_to_goal)
-            .collect();
-        let mean_steps = if steps.is_empty() {
-            "–".into()
-        } else {
-            format!("{:.1}", steps.iter().sum::<f64>() / steps.len() as f64)
-        };
-        table.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} |\n",
-            algo.name(),
-            reports.len(),
-            stat(|r| r.success_rate),
-            stat(|r| r.collision_rate),
-            stat(|r| r.timeout_rate),
-            mean_steps
-        ));
-        curves_data.push((algo, runs));
-    }
-    let curves: Vec<Curve<'_>> = curves_data
-        .iter()
-        .map(|(a, runs)| Curve {
-            label: a.name(),
-            runs: runs.clone(),
-        })
-        .collect();
+            .map(|r| (r.step as f64, r.eval.success_rate))
+            .collect(),
+    })
+}
+
+fn compare(args: CompareArgs) -> Result<(), RunError> {
+    let world = load_world(&args.world)?;
     std::fs::create_dir_all(&args.out).map_err(|source| RunError::Io {
         what: "cannot create",
         path: args.out.display().to_string(),
         source,
     })?;
+    // every (algorithm, seed), run `jobs` at a time
+    let work: Vec<(Algo, u64)> = args
+        .algos
+        .iter()
+        .flat_map(|&a| (0..args.seeds).map(move |s| (a, s)))
+        .collect();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let done: Vec<std::sync::Mutex<Option<Result<RunSummary, RunError>>>> =
+        work.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..args.jobs.clamp(1, work.len().max(1)) {
+            scope.spawn(|| loop {
+                let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(&(algo, seed)) = work.get(k) else {
+                    break;
+                };
+                let r = compare_run(&args, algo, seed);
+                if let Ok(mut slot) = done[k].lock() {
+                    *slot = Some(r);
+                }
+            });
+        }
+    });
+    let mut rows: Vec<(Algo, Vec<RunSummary>)> = Vec::new();
+    for (&(algo, _), slot) in work.iter().zip(done) {
+        let summary = slot
+            .into_inner()
+            .ok()
+            .flatten()
+            .unwrap_or_else(|| Err(RunError::Run("a comparison run did not finish".into())))?;
+        match rows.last_mut() {
+            Some((a, runs)) if *a == algo => runs.push(summary),
+            _ => rows.push((algo, vec![summary])),
+        }
+    }
+    let curves: Vec<Curve<'_>> = rows
+        .iter()
+        .map(|(a, runs)| Curve {
+            label: a.name(),
+            runs: runs.iter().map(|r| r.curve.clone()).collect(),
+        })
+        .collect();
     let plot = draw_curves(
         &args.out,
         "success_curves",
-        "Held-out success rate (mean, min-max over seeds)",
+        &format!(
+            "Held-out success rate on `{}` (mean, min-max over seeds)",
+            world.name
+        ),
         &curves,
     )
     .map_err(RunError::Run)?;
-    let md = format!(
-        "{table}\n{} steps per run, {} held-out episodes each; {:.0} s in all.\n",
-        args.steps,
-        args.final_episodes,
-        started.elapsed().as_secs_f64()
-    );
-    itd3_train::run::write_atomic(&args.out.join("comparison.md"), md.as_bytes())?;
-    println!("{md}\nplot: {}", plot.display());
+    let preset = args.preset.preset().name();
+    let table = results_table(&rows);
+    itd3_train::run::write_atomic(&args.out.join("comparison.md"), table.as_bytes())?;
+    println!("{table}\nplot: {}", plot.display());
+    if let Some(readme) = &args.readme {
+        // the plot goes next to the README, under docs/results/
+        let base = readme.parent().unwrap_or(std::path::Path::new(""));
+        let rel = format!("docs/results/{}-{preset}-success.png", world.name);
+        let target = base.join(&rel);
+        let io = |what: &'static str, p: &std::path::Path| {
+            let path = p.display().to_string();
+            move |source| RunError::Io { what, path, source }
+        };
+        if let Some(d) = target.parent() {
+            std::fs::create_dir_all(d).map_err(io("cannot create", d))?;
+        }
+        std::fs::copy(&plot, &target).map_err(io("cannot copy the plot to", &target))?;
+        let doc = std::fs::read_to_string(readme).map_err(io("cannot read", readme))?;
+        let body = results_section(&world.name, preset, args.final_episodes, &rows, &rel);
+        let label = format!("{}-{preset}", world.name);
+        itd3_train::run::write_atomic(readme, replace_section(&doc, &label, &body).as_bytes())?;
+        println!("updated {} (section {label})", readme.display());
+    }
     Ok(())
 }

@@ -22,6 +22,7 @@ use crate::export::{weight_file, Exportable};
 use crate::itd3::{Itd3, Itd3Config};
 use crate::nn::Linear;
 use crate::replay::{Batch, ReplayBuffer};
+use crate::seeds::EpisodeSet;
 use crate::td3::{AgentState, Td3};
 use crate::train::{LoopState, MetricsRow, TrainConfig};
 use crate::world::{NavWorld, WorldConfig, WorldError};
@@ -100,6 +101,8 @@ impl RunConfig {
         let mut agent = Itd3Config::default();
         agent.td3.hidden = p.hidden();
         agent.latent = p.latent();
+        // every navigation policy gets the same saturation penalty (see Td3Config)
+        agent.td3.saturation_penalty = 0.1;
         match algo {
             Algo::Itd3NoIntrinsic => agent.beta = 0.0,
             Algo::Itd3NoMmd => agent.lambda = 0.0,
@@ -273,6 +276,38 @@ pub struct Checkpoint {
     pub state: LoopState,
     /// Experience.
     pub replay: ReplayBuffer,
+    /// The policy the run keeps so far (none before the first evaluation).
+    #[serde(default)]
+    pub best: Option<BestPolicy>,
+}
+
+/// The policy a run keeps and exports: the one with the best validation result
+/// ([`EvalReport::better_than`]) over its evaluations. Validation episodes are disjoint from
+/// the test episodes that results report (see [`crate::seeds`]).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct BestPolicy {
+    /// Step at which it was evaluated.
+    pub step: usize,
+    /// Its validation result.
+    pub validation: EvalReport,
+    /// The agent at that step.
+    pub agent: AgentState,
+}
+
+impl BestPolicy {
+    /// Keeps `agent` if `row`'s validation result beats the current best (or there is none).
+    pub fn offer(best: &mut Option<BestPolicy>, row: &MetricsRow, agent: &AnyAgent) {
+        if best
+            .as_ref()
+            .is_none_or(|b| row.eval.better_than(&b.validation))
+        {
+            *best = Some(BestPolicy {
+                step: row.step,
+                validation: row.eval,
+                agent: agent.snapshot(),
+            });
+        }
+    }
 }
 
 /// Paths inside a run directory.
@@ -395,7 +430,7 @@ pub fn evaluate_file(
         &mut policy,
         &mut env,
         episodes,
-        seed,
+        EpisodeSet::Test(seed),
         |_, _, _| {},
     ))
 }
@@ -471,14 +506,19 @@ mod tests {
             None,
             LoopState::default(),
         );
+        let mut best = None;
         while t.state.step < 700 {
-            t.step();
+            if let Some(row) = t.step() {
+                BestPolicy::offer(&mut best, &row, &t.agent);
+            }
         }
+        assert!(best.is_some(), "an evaluation happened before step 700");
         let ck = Checkpoint {
             config: cfg.clone(),
             agent: t.agent.snapshot(),
             state: t.state.clone(),
             replay: t.replay.clone(),
+            best: best.clone(),
         };
         let dir = std::env::temp_dir().join(format!("itd3-ck-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -490,6 +530,8 @@ mod tests {
         );
         let back = read_checkpoint(&path).unwrap();
         assert_eq!(back.config, cfg);
+        let step_of = |b: &Option<BestPolicy>| b.as_ref().map(|b| (b.step, b.validation));
+        assert_eq!(step_of(&back.best), step_of(&best));
         let mut agent = AnyAgent::new(&cfg, n);
         agent.restore(back.agent).unwrap();
         let obs = vec![0.3; n];

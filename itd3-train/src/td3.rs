@@ -34,6 +34,12 @@ pub struct Td3Config {
     pub critic_lr: f32,
     /// Minibatch size.
     pub batch_size: usize,
+    /// Weight `c` of the saturation penalty `c · mean u²` on the actor's pre-tanh outputs `u`,
+    /// added to the actor loss (0: plain TD3). It keeps the actor out of tanh's flat tails,
+    /// where the critic's gradient cannot reach it: a navigation policy saturated at "stop"
+    /// otherwise never starts again.
+    #[serde(default)]
+    pub saturation_penalty: f32,
 }
 
 impl Default for Td3Config {
@@ -48,6 +54,7 @@ impl Default for Td3Config {
             actor_lr: 3e-4,
             critic_lr: 3e-4,
             batch_size: 256,
+            saturation_penalty: 0.0,
         }
     }
 }
@@ -260,8 +267,15 @@ impl Shard {
         self.y_sum = self.y.iter().sum();
     }
 
-    /// Step 4 on this shard: gradient of `−mean_B Q₁(s, π(s))` in the actor's parameters.
-    fn actor_phase(&mut self, nets: &Nets, actor: &Trainable, critic1: &Trainable, full: usize) {
+    /// Step 4 on this shard: gradient of `−mean_B Q₁(s, π(s)) + c · mean u²` in the actor's parameters.
+    fn actor_phase(
+        &mut self,
+        nets: &Nets,
+        actor: &Trainable,
+        critic1: &Trainable,
+        full: usize,
+        penalty: f32,
+    ) {
         let (b, n) = (self.batch.rows, self.batch.obs.len() / self.batch.rows);
         let seq = Par::Seq;
         nets.actor
@@ -283,12 +297,15 @@ impl Shard {
             seq,
         );
         self.actor_grad.fill(0.0);
-        nets.actor.backward(
+        // c · mean over the full batch and the action dimensions
+        let m = self.dsa.len() / b - n;
+        nets.actor.backward_with_penalty(
             &actor.params,
             Some(&mut self.actor_grad),
             &self.batch.obs,
             &mut self.actor_tape,
             &self.dsa[b * n..],
+            penalty / (full * m) as f32,
             None,
             seq,
         );
@@ -488,7 +505,9 @@ impl Agent for Td3 {
         self.updates += 1;
         if self.updates % cfg.policy_delay as u64 == 0 {
             let critic1 = &critics[0];
-            for_each_shard(shards, |s| s.actor_phase(nets, actor, critic1, full));
+            for_each_shard(shards, |s| {
+                s.actor_phase(nets, actor, critic1, full, cfg.saturation_penalty)
+            });
             actor.step_with(threads, |k| &shards[k].actor_grad, threads);
             stats.actor_loss = Some(-sum(shards, |s| s.actor_q_sum) / full as f32);
             actor.update_target(cfg.tau, threads);
@@ -506,7 +525,7 @@ mod tests {
     use crate::nn::gradcheck::{assert_gradients_close, numeric_gradient};
 
     /// The actor's gradient through the critic: analytic vs finite differences of
-    /// `−mean Q₁(s, π(s))` in the actor's parameters, in f64.
+    /// `−mean Q₁(s, π(s)) + c Σ atanh(π(s))²` in the actor's parameters, in f64.
     #[test]
     fn actor_gradient_through_the_critic() {
         let (n, m, h, b) = (4, 2, 8, 3);
@@ -520,6 +539,7 @@ mod tests {
         let mut pc = vec![0.0f64; lc.len()];
         critic.init(&mut pc, &mut rng);
         let s = crate::nn::gradcheck::random_vec(&mut rng, b * n);
+        let c = 0.05;
         let loss = |pa: &[f64]| {
             let mut at = MlpTape::new(&actor, b);
             actor.forward(pa, &s, &mut at, Par::Seq);
@@ -528,7 +548,8 @@ mod tests {
             sa[b * n..].copy_from_slice(at.output());
             let mut ct = MlpTape::new(&critic, b);
             critic.forward(&pc, &sa, &mut ct, Par::Seq);
-            -ct.output().iter().sum::<f64>() / b as f64
+            let penalty: f64 = at.output().iter().map(|a| a.atanh().powi(2)).sum();
+            -ct.output().iter().sum::<f64>() / b as f64 + c * penalty
         };
         let mut at = MlpTape::new(&actor, b);
         actor.forward(&pa, &s, &mut at, Par::Seq);
@@ -548,12 +569,13 @@ mod tests {
             Par::Seq,
         );
         let mut g = vec![0.0; pa.len()];
-        actor.backward(
+        actor.backward_with_penalty(
             &pa,
             Some(&mut g),
             &s,
             &mut at,
             &dsa[b * n..],
+            c,
             None,
             Par::Seq,
         );

@@ -17,7 +17,7 @@ use crate::agent::{Agent, UpdateStats};
 use crate::env::{Env, Outcome};
 use crate::eval::{evaluate, EvalReport};
 use crate::replay::{Batch, ReplayBuffer};
-use crate::seeds;
+use crate::seeds::{self, EpisodeSet};
 
 /// The loop's settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -33,7 +33,7 @@ pub struct TrainConfig {
     pub replay_capacity: usize,
     /// Steps between evaluations (and metrics rows).
     pub eval_every: usize,
-    /// Held-out episodes per evaluation during training.
+    /// Validation episodes per evaluation during training.
     pub eval_episodes: usize,
     /// Run seed: weights, exploration, sampling and training episodes derive from it.
     pub seed: u64,
@@ -270,22 +270,24 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
         })
     }
 
-    /// Evaluates the current policy and builds the metrics row for this step.
+    /// Evaluates the current policy on the run's validation episodes and builds the metrics row
+    /// for this step.
     fn evaluate_now(&mut self) -> MetricsRow {
-        let report = self.evaluate(self.cfg.eval_episodes, 0);
+        let set = EpisodeSet::Validation(self.cfg.seed);
+        let report = self.evaluate(self.cfg.eval_episodes, set);
         let (step, episodes) = (self.state.step, self.state.episode);
         self.state
             .window
             .row(step, self.wall_seconds(), episodes, report)
     }
 
-    /// Deterministic evaluation of the current policy on `episodes` held-out episodes.
-    pub fn evaluate(&mut self, episodes: usize, eval_seed: u64) -> EvalReport {
+    /// Deterministic evaluation of the current policy on the first `episodes` of `set`.
+    pub fn evaluate(&mut self, episodes: usize, set: EpisodeSet) -> EvalReport {
         evaluate(
             &mut self.agent,
             &mut self.eval_env,
             episodes,
-            eval_seed,
+            set,
             |_, _, _| {},
         )
     }
@@ -338,11 +340,11 @@ mod tests {
         };
         let agent = Itd3::new(n, 2, agent_cfg, 0, 1);
         let mut t = Trainer::new(cfg, agent, world, None, LoopState::default());
-        let before = t.evaluate(40, 7);
+        let before = t.evaluate(40, EpisodeSet::Test(7));
         while !t.finished() {
             t.step();
         }
-        let after = t.evaluate(40, 7);
+        let after = t.evaluate(40, EpisodeSet::Test(7));
         println!(
             "held-out return {:.1} → {:.1}",
             before.mean_return, after.mean_return

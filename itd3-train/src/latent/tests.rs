@@ -190,7 +190,8 @@ fn actor_gradient_flows_through_the_critic_and_the_predictor() {
     let mut et = EncoderTape::new(&f.ep.encoder, B);
     f.ep.encoder.forward(&f.p, &f.s, &mut et, Par::Seq);
     let zs = et.z.clone();
-    // −mean Q(s, π(s, z), z, P(z, π(s, z)))
+    // −mean Q(s, π(s, z), z, P(z, π(s, z))) + c Σ atanh(π)², the saturation penalty
+    let c = 0.05;
     let loss = |pa: &[f64]| {
         let mut at = ActorTape::new(&actor, B);
         actor.forward(pa, &f.s, &zs, &mut at, Par::Seq);
@@ -199,7 +200,8 @@ fn actor_gradient_flows_through_the_critic_and_the_predictor() {
             .forward(&f.p, &zs, &at.out, &mut pt, Par::Seq);
         let mut ct = CriticTape::new(&critic, B);
         critic.forward(&pc, &f.s, &at.out, &zs, &pt.out, &mut ct, Par::Seq);
-        -ct.q.iter().sum::<f64>() / B as f64
+        let penalty: f64 = at.out.iter().map(|a| a.atanh().powi(2)).sum();
+        -ct.q.iter().sum::<f64>() / B as f64 + c * penalty
     };
     let mut at = ActorTape::new(&actor, B);
     actor.forward(&pa, &f.s, &zs, &mut at, Par::Seq);
@@ -217,7 +219,7 @@ fn actor_gradient_flows_through_the_critic_and_the_predictor() {
         *d += v;
     }
     let mut g = vec![0.0; pa.len()];
-    actor.backward(&pa, &mut g, &f.s, &mut at, &da, Par::Seq);
+    actor.backward(&pa, &mut g, &f.s, &mut at, &da, c, Par::Seq);
     assert_gradients_close(
         "actor through critic and predictor",
         &g,

@@ -31,6 +31,17 @@ pub fn tanh_backward<T: Real>(y: &[T], dy: &mut [T]) {
     }
 }
 
+/// Adds the gradient of the saturation penalty `c Σ u²` on the pre-activations `u = atanh(y)` of
+/// a tanh output to `du = ∂L/∂u`: `du ← du + 2c u`. `y` is clamped to `±(1 − 1e-7)` so that a
+/// saturated output still gets a finite pull back towards the region where tanh has a slope.
+pub fn tanh_saturation_penalty_backward<T: Real>(y: &[T], du: &mut [T], c: T) {
+    let edge = T::ONE - T::of(1e-7);
+    for (d, &v) in du.iter_mut().zip(y) {
+        let v = v.max(-edge).min(edge);
+        *d += T::of(2.0) * c * v.atanh();
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -78,6 +89,40 @@ mod tests {
                 }
             },
         );
+    }
+
+    /// `L = Σ g ⊙ tanh(u) + c Σ u²`: the analytic `∂L/∂u` against finite differences.
+    #[test]
+    fn tanh_saturation_penalty_gradient() {
+        use crate::nn::gradcheck::{assert_gradients_close, numeric_gradient, random_vec};
+        use rand::SeedableRng;
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let u: Vec<f64> = random_vec(&mut rng, 12).iter().map(|x| 4.0 * x).collect();
+        let g = random_vec(&mut rng, 12);
+        let c = 0.3;
+        let loss = |u: &[f64]| -> f64 {
+            u.iter()
+                .zip(&g)
+                .map(|(&x, &gi)| gi * x.tanh() + c * x * x)
+                .sum()
+        };
+        let mut y = u.clone();
+        tanh_forward(&mut y);
+        let mut du = g.clone();
+        tanh_backward(&y, &mut du);
+        tanh_saturation_penalty_backward(&y, &mut du, c);
+        assert_gradients_close(
+            "tanh + saturation penalty",
+            &du,
+            &numeric_gradient(&u, loss),
+        );
+    }
+
+    #[test]
+    fn saturation_penalty_stays_finite_when_saturated() {
+        let mut du = [0.0f32; 2];
+        tanh_saturation_penalty_backward(&[1.0, -1.0], &mut du, 0.1);
+        assert!(du[0] > 1.0 && du[1] < -1.0 && du.iter().all(|d| d.is_finite()));
     }
 
     #[test]

@@ -4,7 +4,10 @@ use faer::Par;
 use rand::Rng;
 
 use super::params::init_linear;
-use super::{relu_backward, relu_forward, tanh_backward, tanh_forward, Linear, ParamLayout, Real};
+use super::{
+    relu_backward, relu_forward, tanh_backward, tanh_forward, tanh_saturation_penalty_backward,
+    Linear, ParamLayout, Real,
+};
 
 /// What the last layer's output goes through.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -111,10 +114,27 @@ impl Mlp {
     pub fn backward<T: Real>(
         &self,
         p: &[T],
+        g: Option<&mut [T]>,
+        x: &[T],
+        tape: &mut MlpTape<T>,
+        dout: &[T],
+        dx: Option<&mut [T]>,
+        par: Par,
+    ) {
+        self.backward_with_penalty(p, g, x, tape, dout, T::ZERO, dx, par);
+    }
+
+    /// [`Self::backward`] for a loss that also holds the saturation penalty `c Σ u²` on the
+    /// pre-tanh outputs `u` (a tanh output only; `c = 0` is the plain backward pass).
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward_with_penalty<T: Real>(
+        &self,
+        p: &[T],
         mut g: Option<&mut [T]>,
         x: &[T],
         tape: &mut MlpTape<T>,
         dout: &[T],
+        c: T,
         dx: Option<&mut [T]>,
         par: Par,
     ) {
@@ -126,6 +146,9 @@ impl Mlp {
         dlast.copy_from_slice(&dout[..n]);
         if self.output == OutputActivation::Tanh {
             tanh_backward(&tape.acts[last], dlast);
+            if c != T::ZERO {
+                tanh_saturation_penalty_backward(&tape.acts[last], dlast, c);
+            }
         }
         let mut dx = dx;
         for l in (0..self.layers.len()).rev() {

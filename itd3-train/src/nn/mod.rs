@@ -21,7 +21,9 @@ mod params;
 #[cfg(test)]
 pub(crate) mod gradcheck;
 
-pub use activation::{relu_backward, relu_forward, tanh_backward, tanh_forward};
+pub use activation::{
+    relu_backward, relu_forward, tanh_backward, tanh_forward, tanh_saturation_penalty_backward,
+};
 pub use avg_l1::AvgL1Norm;
 pub use linear::Linear;
 pub use loss::{mse_backward, mse_forward};
@@ -60,6 +62,8 @@ pub trait Real:
     fn to_f64(self) -> f64;
     /// Hyperbolic tangent (libm, as the runtime computes it).
     fn tanh(self) -> Self;
+    /// Inverse hyperbolic tangent.
+    fn atanh(self) -> Self;
     /// Absolute value.
     fn abs(self) -> Self;
     /// Square root.
@@ -86,6 +90,9 @@ impl Real for f32 {
     }
     fn tanh(self) -> Self {
         itd3_core::math::tanh(self)
+    }
+    fn atanh(self) -> Self {
+        f32::atanh(self)
     }
     fn abs(self) -> Self {
         f32::abs(self)
@@ -118,6 +125,9 @@ impl Real for f64 {
     }
     fn tanh(self) -> Self {
         f64::tanh(self)
+    }
+    fn atanh(self) -> Self {
+        f64::atanh(self)
     }
     fn abs(self) -> Self {
         f64::abs(self)
