@@ -1,11 +1,12 @@
 //! Export of a trained agent's inference layers (encoder + actor) as a weight file.
 
-use itd3_core::weights::{encode, LayerParams};
-use itd3_core::{Arch, Encoding, ModelSpec, ObsSpec, WeightError};
+use itd3_core::weights::{encode, LayerParams, LayerWeights};
+use itd3_core::{Arch, Encoding, ModelSpec, ObsSpec, WeightError, WeightFile};
 
-use crate::itd3::Itd3;
+use crate::agent::Policy;
+use crate::itd3::{Itd3, Itd3Config};
 use crate::nn::Linear;
-use crate::td3::Td3;
+use crate::td3::{Td3, Td3Config};
 
 /// An agent whose policy can be written as a weight file.
 pub trait Exportable {
@@ -69,4 +70,69 @@ pub fn weight_file(
         })
         .collect();
     encode(&agent.model_spec(), obs, encoding, &params)
+}
+
+/// The trainer's own networks rebuilt from a weight file (int8 weights dequantised as
+/// `q · scale`): the reference the parity tests hold the runtime to, file by file.
+pub fn policy_from_file(bytes: &[u8]) -> Result<Box<dyn Policy + Send>, WeightError> {
+    let file = WeightFile::decode(bytes)?;
+    let m = file.header.model;
+    let td3 = Td3Config {
+        hidden: m.hidden,
+        batch_size: 1,
+        ..Td3Config::default()
+    };
+    // copies layer `i` of the file into `layer`'s place in `p`
+    let fill = |i: usize, layer: &Linear, p: &mut [f32]| -> Result<(), WeightError> {
+        let d = file.layer(i).ok_or(WeightError::InvalidSpec)?;
+        let (inp, out) = (layer.inp, layer.out);
+        let w = &mut p[layer.offset..layer.offset + out * inp];
+        match d.weights {
+            LayerWeights::F32(raw) => {
+                for (dst, c) in w.iter_mut().zip(raw.chunks_exact(4)) {
+                    *dst = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+                }
+            }
+            LayerWeights::Int8 { values, scales } => {
+                for (r, row) in w.chunks_exact_mut(inp).enumerate() {
+                    let c = &scales[4 * r..4 * r + 4];
+                    let scale = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+                    for (dst, &q) in row.iter_mut().zip(&values[r * inp..(r + 1) * inp]) {
+                        *dst = q as i8 as f32 * scale;
+                    }
+                }
+            }
+        }
+        let b = &mut p[layer.offset + out * inp..layer.offset + out * inp + out];
+        for (dst, c) in b.iter_mut().zip(d.bias.chunks_exact(4)) {
+            *dst = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+        }
+        Ok(())
+    };
+    Ok(match m.arch {
+        Arch::Td3 => {
+            let mut a = Td3::new(m.obs_dim, m.act_dim, td3, 0, 1);
+            let layers = a.actor_net().layers.clone();
+            for (i, l) in layers.iter().enumerate() {
+                fill(i, l, &mut a.actor.params)?;
+            }
+            Box::new(a)
+        }
+        Arch::Itd3 => {
+            let cfg = Itd3Config {
+                td3,
+                latent: m.latent,
+                ..Itd3Config::default()
+            };
+            let mut a = Itd3::new(m.obs_dim, m.act_dim, cfg, 0, 1);
+            let e = &a.ep_net.encoder;
+            for (i, l) in [e.l1, e.l2, e.l3].iter().enumerate() {
+                fill(i, l, &mut a.ep.params)?;
+            }
+            for (i, l) in a.actor_net.layers().iter().enumerate() {
+                fill(3 + i, l, &mut a.actor.params)?;
+            }
+            Box::new(a)
+        }
+    })
 }

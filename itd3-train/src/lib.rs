@@ -18,6 +18,7 @@ pub mod render;
 pub mod replay;
 pub mod run;
 pub mod seeds;
+pub mod ship;
 pub mod td3;
 pub mod train;
 pub mod world;

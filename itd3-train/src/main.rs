@@ -20,6 +20,7 @@ use itd3_train::run::{
     PresetName, RunConfig, RunDir, RunError,
 };
 use itd3_train::seeds::EpisodeSet;
+use itd3_train::ship::ShippedFile;
 use itd3_train::train::{LoopState, MetricsRow, Trainer};
 use itd3_train::world::{NavWorld, WorldConfig};
 use serde::Serialize;
@@ -45,6 +46,34 @@ enum Command {
     Export(ExportArgs),
     /// Train several algorithms over several seeds and compare them.
     Compare(CompareArgs),
+    /// Copy a finished run's weight files into weights/ with metadata, and regenerate
+    /// weights/README.md from all metadata there.
+    Ship(ShipArgs),
+}
+
+#[derive(Args)]
+struct ShipArgs {
+    /// Finished run directory (holding policy.itd3, policy-int8.itd3 and checkpoint.bin).
+    #[arg(long)]
+    run: PathBuf,
+    /// Base name of the shipped files: NAME-f32.itd3, NAME-int8.itd3 (and their .toml).
+    #[arg(long)]
+    name: String,
+    /// The command that trained the run, as a user would type it (recorded in the metadata).
+    #[arg(long)]
+    command: String,
+    /// Also ship the int8 file.
+    #[arg(long)]
+    int8: bool,
+    /// World file the run trained on; the built-in world if omitted.
+    #[arg(long)]
+    world: Option<PathBuf>,
+    /// Held-out test episodes for the recorded figures.
+    #[arg(long, default_value_t = 1000)]
+    episodes: usize,
+    /// The weights directory.
+    #[arg(long, default_value = "weights")]
+    dir: PathBuf,
 }
 
 #[derive(Args, Clone)]
@@ -215,6 +244,7 @@ fn main() -> ExitCode {
         Some(Command::Eval(a)) => eval(a),
         Some(Command::Export(a)) => export(a),
         Some(Command::Compare(a)) => compare(a),
+        Some(Command::Ship(a)) => ship(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -665,5 +695,87 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
         itd3_train::run::write_atomic(readme, replace_section(&doc, &label, &body).as_bytes())?;
         println!("updated {} (section {label})", readme.display());
     }
+    Ok(())
+}
+
+fn ship(args: ShipArgs) -> Result<(), RunError> {
+    let io = |what: &'static str, p: &std::path::Path| {
+        let path = p.display().to_string();
+        move |source| RunError::Io { what, path, source }
+    };
+    let run = RunDir(args.run.clone());
+    let ck = read_checkpoint(&run.checkpoint())?;
+    let world = load_world(&args.world)?;
+    if world.name != ck.config.world.name {
+        return Err(RunError::Run(format!(
+            "the run trained on world `{}`, not `{}`",
+            ck.config.world.name, world.name
+        )));
+    }
+    let mut encodings = vec![Encoding::F32];
+    if args.int8 {
+        encodings.push(Encoding::Int8);
+    }
+    for enc in encodings {
+        let tag = match enc {
+            Encoding::F32 => "f32",
+            Encoding::Int8 => "int8",
+        };
+        let file = format!("{}-{tag}.itd3", args.name);
+        let src = run.weights(enc);
+        let bytes = std::fs::read(&src).map_err(io("cannot read", &src))?;
+        let held_out = evaluate_file(&bytes, &world, args.episodes, 0)?;
+        let meta = ShippedFile {
+            file: file.clone(),
+            algorithm: ck.config.algo.name().into(),
+            preset: ck.config.preset.preset().name().into(),
+            encoding: tag.into(),
+            seed: ck.config.train.seed,
+            training_steps: ck.state.step,
+            kept_step: ck.best.as_ref().map_or(ck.state.step, |b| b.step),
+            wall_seconds: ck.state.metrics.last().map_or(0.0, |r| r.wall_seconds),
+            threads: ck.config.threads,
+            world: world.name.clone(),
+            command: args.command.clone(),
+            eval_seed: 0,
+            held_out,
+        };
+        let text = toml::to_string(&meta)
+            .map_err(|e| RunError::Run(format!("cannot encode metadata: {e}")))?;
+        itd3_train::run::write_atomic(&args.dir.join(&file), &bytes)?;
+        itd3_train::run::write_atomic(
+            &args.dir.join(&file).with_extension("toml"),
+            text.as_bytes(),
+        )?;
+        println!(
+            "shipped {}: success {}, collision {}, timeout {}",
+            args.dir.join(&file).display(),
+            percent(held_out.success_rate),
+            percent(held_out.collision_rate),
+            percent(held_out.timeout_rate)
+        );
+    }
+    // weights/README.md from every metadata file there
+    let mut all = Vec::new();
+    let entries = std::fs::read_dir(&args.dir).map_err(io("cannot list", &args.dir))?;
+    for e in entries {
+        let p = e.map_err(io("cannot list", &args.dir))?.path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let text = std::fs::read_to_string(&p).map_err(io("cannot read", &p))?;
+            let meta: ShippedFile = toml::from_str(&text).map_err(|e| RunError::Format {
+                what: "weight metadata",
+                path: p.display().to_string(),
+                message: e.to_string(),
+            })?;
+            all.push(meta);
+        }
+    }
+    all.sort_by(|a, b| a.file.cmp(&b.file));
+    let readme = args.dir.join("README.md");
+    itd3_train::run::write_atomic(&readme, itd3_train::ship::readme(&all).as_bytes())?;
+    println!(
+        "wrote {}; now refresh the golden vectors: ITD3_BLESS=1 cargo test -p itd3-tests --test golden",
+        readme.display()
+    );
     Ok(())
 }

@@ -179,3 +179,38 @@ fn runtime_refuses_another_sensor_setup_and_too_little_scratch() {
         Err(itd3_embedded::Error::ScratchTooSmall { .. })
     ));
 }
+
+/// Largest |action difference| accepted for int8 files between the runtime's int8 kernel and
+/// the trainer's forward pass on the dequantised weights (same maths, other rounding order).
+const INT8_REFERENCE_TOLERANCE: f32 = 1e-4;
+
+/// Every file in `weights/`: the trainer's networks rebuilt from the file, against the runtime
+/// reading it in place, on the same 10,030 observations.
+#[test]
+fn every_shipped_weight_file_matches_the_trainer() {
+    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../weights");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "itd3"))
+        .collect();
+    files.sort();
+    assert!(
+        files.len() >= 4,
+        "shipped weight files in {}",
+        dir.display()
+    );
+    for path in files {
+        let bytes: &'static [u8] = Box::leak(std::fs::read(&path).unwrap().into_boxed_slice());
+        let header = itd3_core::WeightFile::decode(bytes).unwrap().header;
+        let mut reference = itd3_train::export::policy_from_file(bytes).unwrap();
+        let mut runtime = AnyRuntime::new(bytes).unwrap();
+        let err = max_action_error(&mut *reference, &mut runtime, &observations(&header.obs));
+        let tolerance = match header.encoding {
+            Encoding::F32 => F32_TOLERANCE,
+            Encoding::Int8 => INT8_REFERENCE_TOLERANCE,
+        };
+        println!("{}: max |Δaction| = {err:e}", path.display());
+        assert!(err <= tolerance, "{}: {err} > {tolerance}", path.display());
+    }
+}
