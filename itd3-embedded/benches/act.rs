@@ -1,5 +1,6 @@
 //! `Policy::act` on the host, batch 1, one thread, for both presets and encodings (weights
-//! deterministic pseudo-random; the speed does not depend on their values).
+//! deterministic pseudo-random; the speed does not depend on their values), and the time to
+//! merely read the paper preset's f32 file once.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use itd3_core::weights::synthetic;
@@ -27,5 +28,26 @@ fn bench_act(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_act);
+/// The floor under any kernel that reads the paper preset's weights at batch 1: one pass over
+/// the file as 64-bit words (an integer XOR the compiler vectorises; no float work at all).
+/// The f32 file (1.38 MB) is larger than this machine's 1 MB per-core L2 and streams from L3;
+/// the int8 file (355 KB) stays in L2.
+fn bench_weight_stream(c: &mut Criterion) {
+    for (name, preset, enc) in [
+        ("paper_f32", Preset::Paper, Encoding::F32),
+        ("paper_int8", Preset::Paper, Encoding::Int8),
+    ] {
+        let bytes = file(&ModelSpec::new(Arch::Itd3, preset, 29), enc);
+        c.bench_function(&format!("stream/itd3_{name}_file"), |b| {
+            b.iter(|| {
+                let (words, _) = black_box(bytes).as_chunks::<8>();
+                words
+                    .iter()
+                    .fold(0u64, |acc, w| acc ^ u64::from_le_bytes(*w))
+            })
+        });
+    }
+}
+
+criterion_group!(benches, bench_act, bench_weight_stream);
 criterion_main!(benches);
