@@ -6,7 +6,7 @@
 set -eu
 cargo build --release --bin count
 bin=target/thumbv7em-none-eabihf/release/count
-mark=$(llvm-nm "$bin" | awk '$3 == "itd3_mark" { print $1 }')
+mark=$(nm "$bin" | awk '$3 == "itd3_mark" { print $1 }')
 log=$(mktemp)
 qemu-system-arm -cpu cortex-m4 -machine mps2-an386 -nographic \
     -semihosting-config enable=on,target=native -singlestep -d exec,nochain -D "$log" -kernel "$bin"
