@@ -6,7 +6,8 @@
 set -eu
 cargo build --release --bin count
 bin=target/thumbv7em-none-eabihf/release/count
-mark=$(nm "$bin" | awk '$3 == "itd3_mark" { print $1 }')
+raw=$(nm "$bin" | awk '$3 == "itd3_mark" { print $1 }')
+mark=$(printf '%08x' $((0x$raw & ~1)))  # nm sets the Thumb bit; the trace shows even PCs
 log=$(mktemp)
 qemu-system-arm -cpu cortex-m4 -machine mps2-an386 -nographic \
     -semihosting-config enable=on,target=native -singlestep -d exec,nochain -D "$log" -kernel "$bin"
