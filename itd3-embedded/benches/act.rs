@@ -40,10 +40,9 @@ fn bench_weight_stream(c: &mut Criterion) {
         let bytes = file(&ModelSpec::new(Arch::Itd3, preset, 29), enc);
         c.bench_function(&format!("stream/itd3_{name}_file"), |b| {
             b.iter(|| {
-                let (words, _) = black_box(bytes).as_chunks::<8>();
-                words
-                    .iter()
-                    .fold(0u64, |acc, w| acc ^ u64::from_le_bytes(*w))
+                black_box(bytes).chunks_exact(8).fold(0u64, |acc, w| {
+                    acc ^ u64::from_le_bytes(w.try_into().unwrap_or([0; 8]))
+                })
             })
         });
     }
