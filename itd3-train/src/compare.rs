@@ -107,7 +107,7 @@ pub fn results_section(
     format!(
         "#### World `{world}` ({preset} preset)\n\n{}\nEach run is evaluated on {episodes} held-out \
          episodes (evaluation seeds never used in training) through `itd3-embedded`; ± is the \
-         standard deviation across seeds.\n\n![held-out success over training, {world}]({plot})\n",
+         standard deviation across seeds.\n\n![validation success over training, {world}]({plot})\n",
         results_table(rows)
     )
 }

@@ -666,7 +666,7 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
         &args.out,
         "success_curves",
         &format!(
-            "Held-out success rate on `{}` (mean, min-max over seeds)",
+            "Validation success rate on `{}` over training (mean, min-max over seeds)",
             world.name
         ),
         &curves,

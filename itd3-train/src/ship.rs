@@ -59,7 +59,7 @@ pub fn readme(files: &[ShippedFile]) -> String {
     for f in files {
         let h = &f.held_out;
         s.push_str(&format!(
-            "| `{}` | {} | {} | {} | {} | {} ({}) | {:.0} s ({} threads) | {} | {} / {} / {} | {} | `{}` |\n",
+            "| `{}` | {} | {} | {} | {} | {} ({}) | {:.0} s ({} thread{}) | {} | {} / {} / {} | {} | `{}` |\n",
             f.file,
             f.algorithm,
             f.preset,
@@ -69,6 +69,7 @@ pub fn readme(files: &[ShippedFile]) -> String {
             f.kept_step,
             f.wall_seconds,
             f.threads,
+            if f.threads == 1 { "" } else { "s" },
             f.world,
             pct(h.success_rate),
             pct(h.collision_rate),
