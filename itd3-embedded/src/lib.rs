@@ -34,6 +34,15 @@
 //! and the code; RAM is the `Policy` value: its scratch (`4 · scratch_floats`) plus the
 //! layer views (a few hundred bytes). The figures come from `itd3_core::ModelSpec`'s `const`
 //! size functions and are checked by this crate's tests.
+//!
+//! ## Measured on a Cortex-M4F (`itd3-firmware`, QEMU `mps2-an386`, release build)
+//!
+//! - Code: the whole golden-vector firmware (runtime, semihosting, formatting, startup) is
+//!   38,196 bytes of `.text`; the no-panic firmware (load + `act` only) is 14,232 bytes.
+//! - RAM: `Policy` for ITD3 compact is 1,672 bytes (on the stack; `.data` 0, `.bss` 8).
+//! - Instructions per `act`, ITD3 compact (`itd3-firmware/count-instructions.sh`): 135,496
+//!   with f32 weights, 194,692 with int8 (the M4F has no int8-to-float SIMD, so weight-only
+//!   int8 costs a load, a convert and a move per weight: it saves flash, not time).
 #![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
