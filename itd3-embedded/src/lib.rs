@@ -38,10 +38,10 @@
 //! ## Measured on a Cortex-M4F (`itd3-firmware`, QEMU `mps2-an386`, release build)
 //!
 //! - Code: the whole golden-vector firmware (runtime, semihosting, formatting, startup) is
-//!   38,196 bytes of `.text`; the no-panic firmware (load + `act` only) is 14,232 bytes.
+//!   38,144 bytes of `.text`; the no-panic firmware (load + `act` only) is 14,232 bytes.
 //! - RAM: `Policy` for ITD3 compact is 1,672 bytes (on the stack; `.data` 0, `.bss` 8).
-//! - Instructions per `act`, ITD3 compact (`itd3-firmware/count-instructions.sh`): 135,496
-//!   with f32 weights, 194,692 with int8 (the M4F has no int8-to-float SIMD, so weight-only
+//! - Instructions per `act`, ITD3 compact (`itd3-firmware/count-instructions.sh`): 135,497
+//!   with f32 weights, 194,693 with int8 (the M4F has no int8-to-float SIMD, so weight-only
 //!   int8 costs a load, a convert and a move per weight: it saves flash, not time).
 #![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
