@@ -113,6 +113,10 @@ struct TrainArgs {
     /// Continue the run in this directory from its checkpoint (other flags are ignored).
     #[arg(long, conflicts_with = "config")]
     resume: Option<PathBuf>,
+    /// With --resume: first raise the run's total steps to this many (a finished run then
+    /// trains on; its config.toml is rewritten to say so).
+    #[arg(long, requires = "resume")]
+    extend_to: Option<usize>,
     /// Train the run this configuration file describes (a run directory's config.toml, to
     /// rerun it exactly or with edited hyper-parameters); only --out and --quiet still apply.
     #[arg(long)]
@@ -264,13 +268,24 @@ fn train(args: TrainArgs) -> Result<(RunDir, EvalReport), RunError> {
     let (dir, cfg, checkpoint) = match &args.resume {
         Some(d) => {
             let dir = RunDir(d.clone());
-            let cfg = read_config(&dir.config())?;
-            let ck = read_checkpoint(&dir.checkpoint())?;
+            let mut cfg = read_config(&dir.config())?;
+            let mut ck = read_checkpoint(&dir.checkpoint())?;
             if ck.config != cfg {
                 return Err(RunError::Run(format!(
                     "{} does not match the checkpoint's configuration",
                     dir.config().display()
                 )));
+            }
+            if let Some(total) = args.extend_to {
+                if total < ck.state.step {
+                    return Err(RunError::Run(format!(
+                        "--extend-to {total} is below the {} steps already trained",
+                        ck.state.step
+                    )));
+                }
+                cfg.train.total_steps = total;
+                ck.config.train.total_steps = total;
+                write_config(&dir.config(), &cfg)?;
             }
             (dir, cfg, Some(ck))
         }

@@ -539,8 +539,13 @@ mod tests {
         t.agent.act(&obs, &mut a1);
         agent.act(&obs, &mut a2);
         assert_eq!(a1, a2, "restored agent acts identically");
+        let before = back.state.metrics.last().unwrap().wall_seconds;
         let mut resumed = Trainer::new(cfg.train, agent, world, Some(back.replay), back.state);
         assert_eq!(resumed.state.step, 700);
+        assert!(
+            resumed.wall_seconds() >= before,
+            "a resumed run counts the time trained before the checkpoint"
+        );
         assert_eq!(resumed.replay.len(), t.replay.len());
         while !resumed.finished() {
             resumed.step();

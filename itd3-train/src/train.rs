@@ -143,7 +143,7 @@ pub struct LoopState {
     pub step: usize,
     /// Training episodes finished.
     pub episode: u64,
-    /// Wall-clock seconds spent before this process (for resumed runs).
+    /// Wall-clock seconds spent before this process (for resumed runs: the last metrics row's).
     pub wall_seconds_before: f64,
     /// Metrics rows so far.
     pub metrics: Vec<MetricsRow>,
@@ -178,8 +178,13 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
         agent: A,
         env: E,
         replay: Option<ReplayBuffer>,
-        state: LoopState,
+        mut state: LoopState,
     ) -> Self {
+        // a checkpoint follows every metrics row, so a resumed run has trained for as long as
+        // its last row says
+        if let Some(last) = state.metrics.last() {
+            state.wall_seconds_before = last.wall_seconds;
+        }
         let (n, m) = (env.obs_dim(), env.act_dim());
         let replay = replay.unwrap_or_else(|| ReplayBuffer::new(cfg.replay_capacity, n, m));
         let batch = Batch::new(agent.batch_size(), n, m);
