@@ -25,6 +25,14 @@ use itd3_train::train::{LoopState, MetricsRow, Trainer};
 use itd3_train::world::{NavWorld, WorldConfig};
 use serde::Serialize;
 
+/// `println!` that ignores a closed stdout (e.g. piped into `head`) instead of panicking.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
 #[derive(Parser)]
 #[command(
     name = "itd3-train",
@@ -362,7 +370,7 @@ fn run_training(
             .expect("valid template"),
     );
     bar.set_position(trainer.state.step as u64);
-    println!(
+    out!(
         "training {} ({}) for {} steps on world `{}` → {}",
         cfg.algo.name(),
         cfg.preset.preset().name(),
@@ -410,7 +418,7 @@ fn run_training(
 }
 
 fn log_row(dir: &RunDir, r: &MetricsRow) {
-    println!(
+    out!(
         "{}: step {:>8}  validation success {:>6}  collision {:>6}  timeout {:>6}  return {:>8.1}  critic loss {:.3}  Q {:.2}  {:.0} s",
         dir.0.display(),
         r.step,
@@ -497,19 +505,19 @@ fn finish_run(
         percent(int8_report.collision_or_timeout_rate), steps_str(int8_report.mean_steps_to_goal),
     );
     itd3_train::run::write_atomic(&dir.0.join("report.md"), md.as_bytes())?;
-    println!("\n{md}");
-    println!("run directory: {}", dir.0.display());
-    println!(
+    out!("\n{md}");
+    out!("run directory: {}", dir.0.display());
+    out!(
         "  weights: {} and {}",
         dir.weights(Encoding::F32).display(),
         dir.weights(Encoding::Int8).display()
     );
-    println!(
+    out!(
         "  metrics: {}; report: report.json, report.md",
         dir.metrics().display()
     );
     for p in &plots {
-        println!("  plot: {}", p.display());
+        out!("  plot: {}", p.display());
     }
     Ok(f32_report)
 }
@@ -534,9 +542,9 @@ fn eval(args: EvalArgs) -> Result<(), RunError> {
             mean_steps_to_goal: r.mean_steps_to_goal,
             episodes: r.episodes,
         };
-        println!("{}", serde_json::to_string(&j).unwrap_or_default());
+        out!("{}", serde_json::to_string(&j).unwrap_or_default());
     } else {
-        println!(
+        out!(
             "{} held-out episodes on `{}`: success {}, collision {}, timeout {} (collision + timeout {}), mean steps to goal {}",
             r.episodes,
             world.name,
@@ -563,7 +571,7 @@ fn export(args: ExportArgs) -> Result<(), RunError> {
     let bytes = weight_file(&agent, &ck.config.world.obs_spec(), enc)
         .map_err(|e| RunError::Weights(e.to_string()))?;
     itd3_train::run::write_atomic(&args.out, &bytes)?;
-    println!(
+    out!(
         "wrote {} ({} bytes, {:?})",
         args.out.display(),
         bytes.len(),
@@ -609,7 +617,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
     };
     let ck = read_checkpoint(&dir.checkpoint())?;
     let metrics = &ck.state.metrics;
-    println!(
+    out!(
         "{}: success {}, collision {}, timeout {}",
         out.display(),
         percent(report.success_rate),
@@ -690,7 +698,7 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
     let preset = args.preset.preset().name();
     let table = results_table(&rows);
     itd3_train::run::write_atomic(&args.out.join("comparison.md"), table.as_bytes())?;
-    println!("{table}\nplot: {}", plot.display());
+    out!("{table}\nplot: {}", plot.display());
     if let Some(readme) = &args.readme {
         // the plot goes next to the README, under docs/results/
         let base = readme.parent().unwrap_or(std::path::Path::new(""));
@@ -708,7 +716,7 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
         let body = results_section(&world.name, preset, args.final_episodes, &rows, &rel);
         let label = format!("{}-{preset}", world.name);
         itd3_train::run::write_atomic(readme, replace_section(&doc, &label, &body).as_bytes())?;
-        println!("updated {} (section {label})", readme.display());
+        out!("updated {} (section {label})", readme.display());
     }
     Ok(())
 }
@@ -762,7 +770,7 @@ fn ship(args: ShipArgs) -> Result<(), RunError> {
             &args.dir.join(&file).with_extension("toml"),
             text.as_bytes(),
         )?;
-        println!(
+        out!(
             "shipped {}: success {}, collision {}, timeout {}",
             args.dir.join(&file).display(),
             percent(held_out.success_rate),
@@ -788,7 +796,7 @@ fn ship(args: ShipArgs) -> Result<(), RunError> {
     all.sort_by(|a, b| a.file.cmp(&b.file));
     let readme = args.dir.join("README.md");
     itd3_train::run::write_atomic(&readme, itd3_train::ship::readme(&all).as_bytes())?;
-    println!(
+    out!(
         "wrote {}; now refresh the golden vectors: ITD3_BLESS=1 cargo test -p itd3-tests --test golden",
         readme.display()
     );
