@@ -29,7 +29,7 @@ fn bench_act(c: &mut Criterion) {
 }
 
 /// The floor under any kernel that reads the paper preset's weights at batch 1: one pass over
-/// the file as 64-bit words (an integer XOR the compiler vectorises; no float work at all).
+/// the file as 64-bit words (integer XORs, no float work at all).
 /// The f32 file (1.38 MB) is larger than this machine's 1 MB per-core L2 and streams from L3;
 /// the int8 file (355 KB) stays in L2.
 fn bench_weight_stream(c: &mut Criterion) {

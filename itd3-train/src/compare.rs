@@ -15,8 +15,6 @@ pub const PAPER_ITD3: (f64, f64, f64) = (0.9314, 0.0684, 12.91);
 /// What one finished run contributes to a comparison.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunSummary {
-    /// Seed of the run.
-    pub seed: u64,
     /// Final held-out evaluation.
     pub report: EvalReport,
     /// Environment steps trained.
@@ -136,9 +134,8 @@ pub fn replace_section(doc: &str, label: &str, body: &str) -> String {
 mod tests {
     use super::*;
 
-    fn summary(seed: u64, success: f64, steps_to_goal: Option<f64>) -> RunSummary {
+    fn summary(success: f64, steps_to_goal: Option<f64>) -> RunSummary {
         RunSummary {
-            seed,
             report: EvalReport {
                 episodes: 1000,
                 success_rate: success,
@@ -166,7 +163,7 @@ mod tests {
     fn table_rows_hold_mean_and_spread() {
         let rows = vec![(
             Algo::Itd3,
-            vec![summary(0, 0.9, Some(40.0)), summary(1, 0.7, None)],
+            vec![summary(0.9, Some(40.0)), summary(0.7, None)],
         )];
         let t = results_table(&rows);
         let itd3 = t.lines().nth(2).unwrap();

@@ -84,6 +84,7 @@ pub fn evaluate<E: Env>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::world::{NavWorld, WorldConfig};
 
     #[test]
     fn better_means_more_goals_then_fewer_collisions_then_more_return() {
@@ -101,7 +102,6 @@ mod tests {
         assert!(r(0.5, 0.1, 2.0).better_than(&r(0.5, 0.1, 1.0)));
         assert!(!r(0.5, 0.1, 1.0).better_than(&r(0.5, 0.1, 1.0)));
     }
-    use crate::world::{NavWorld, WorldConfig};
 
     /// Heads for the goal, ignoring obstacles.
     struct GoToGoal {

@@ -82,6 +82,7 @@ pub fn policy_from_file(bytes: &[u8]) -> Result<Box<dyn Policy + Send>, WeightEr
         batch_size: 1,
         ..Td3Config::default()
     };
+    let le_f32 = |c: &[u8]| f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
     // copies layer `i` of the file into `layer`'s place in `p`
     let fill = |i: usize, layer: &Linear, p: &mut [f32]| -> Result<(), WeightError> {
         let d = file.layer(i).ok_or(WeightError::InvalidSpec)?;
@@ -90,13 +91,16 @@ pub fn policy_from_file(bytes: &[u8]) -> Result<Box<dyn Policy + Send>, WeightEr
         match d.weights {
             LayerWeights::F32(raw) => {
                 for (dst, c) in w.iter_mut().zip(raw.chunks_exact(4)) {
-                    *dst = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+                    *dst = le_f32(c);
                 }
             }
             LayerWeights::Int8 { values, scales } => {
-                for (r, row) in w.chunks_exact_mut(inp).enumerate() {
-                    let c = &scales[4 * r..4 * r + 4];
-                    let scale = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+                for ((r, row), c) in w
+                    .chunks_exact_mut(inp)
+                    .enumerate()
+                    .zip(scales.chunks_exact(4))
+                {
+                    let scale = le_f32(c);
                     for (dst, &q) in row.iter_mut().zip(&values[r * inp..(r + 1) * inp]) {
                         *dst = q as i8 as f32 * scale;
                     }
@@ -105,7 +109,7 @@ pub fn policy_from_file(bytes: &[u8]) -> Result<Box<dyn Policy + Send>, WeightEr
         }
         let b = &mut p[layer.offset + out * inp..layer.offset + out * inp + out];
         for (dst, c) in b.iter_mut().zip(d.bias.chunks_exact(4)) {
-            *dst = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+            *dst = le_f32(c);
         }
         Ok(())
     };

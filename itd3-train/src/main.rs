@@ -625,7 +625,6 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         percent(report.timeout_rate)
     );
     Ok(RunSummary {
-        seed,
         report,
         steps: ck.state.step,
         wall_seconds: metrics.last().map_or(0.0, |r| r.wall_seconds),

@@ -298,7 +298,7 @@ impl Shard {
         );
         self.actor_grad.fill(0.0);
         // c · mean over the full batch and the action dimensions
-        let m = self.dsa.len() / b - n;
+        let m = nets.actor.out_dim();
         nets.actor.backward_with_penalty(
             &actor.params,
             Some(&mut self.actor_grad),
