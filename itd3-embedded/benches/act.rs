@@ -1,11 +1,13 @@
 //! `Policy::act` on the host, batch 1, one thread, for both presets and encodings (weights
 //! deterministic pseudo-random; the speed does not depend on their values), and the time to
-//! merely read the paper preset's f32 file once.
+//! merely read the paper preset's f32 file once. The group is named after the kernel the
+//! build runs (`act/sse2` by default on x86-64, `act/avx2` with
+//! `RUSTFLAGS="-C target-cpu=native"` on a CPU that has AVX2).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use itd3_core::weights::synthetic;
 use itd3_core::{Arch, Encoding, ModelSpec, ObsSpec, Preset};
-use itd3_embedded::Policy;
+use itd3_embedded::{Policy, KERNEL};
 use std::hint::black_box;
 
 fn file(model: &ModelSpec, encoding: Encoding) -> &'static [u8] {
@@ -15,7 +17,7 @@ fn file(model: &ModelSpec, encoding: Encoding) -> &'static [u8] {
 
 fn bench_act(c: &mut Criterion) {
     let obs: Vec<f32> = (0..29).map(|i| (i as f32 * 0.37).sin()).collect();
-    let mut group = c.benchmark_group("act");
+    let mut group = c.benchmark_group(format!("act/{KERNEL}"));
     for (name, preset) in [("paper", Preset::Paper), ("compact", Preset::Compact)] {
         for (ename, enc) in [("f32", Encoding::F32), ("int8", Encoding::Int8)] {
             let model = ModelSpec::new(Arch::Itd3, preset, 29);

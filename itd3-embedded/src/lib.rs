@@ -53,4 +53,5 @@ mod policy;
 
 pub use error::Error;
 pub use itd3_core;
+pub use kernels::KERNEL;
 pub use policy::{scratch_floats, Action, Policy};
