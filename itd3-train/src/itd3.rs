@@ -348,7 +348,7 @@ impl Agent for Itd3 {
         // 3-5 (critics, actor) and 6 (encoder gradient) touch disjoint parameters and buffers:
         // on two threads they run side by side.
         let noise_seed = crate::seeds::derive(self.seed, self.updates);
-        let delayed = (self.updates + 1) % cfg.td3.policy_delay as u64 == 0;
+        let delayed = (self.updates + 1).is_multiple_of(cfg.td3.policy_delay as u64);
         let ep_ro: &Trainable = ep;
         let (enc_loss, mut stats) = both(
             threads,

@@ -503,7 +503,7 @@ impl Agent for Td3 {
 
         // 4. Every `policy_delay` updates: actor ascent on the updated Q₁, then the targets.
         self.updates += 1;
-        if self.updates % cfg.policy_delay as u64 == 0 {
+        if self.updates.is_multiple_of(cfg.policy_delay as u64) {
             let critic1 = &critics[0];
             for_each_shard(shards, |s| {
                 s.actor_phase(nets, actor, critic1, full, cfg.saturation_penalty)

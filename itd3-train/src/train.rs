@@ -266,7 +266,7 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
         self.state.step += 1;
 
         // 5. Evaluate on held-out episodes.
-        let due = self.state.step % cfg.eval_every.max(1) == 0 || self.finished();
+        let due = self.state.step.is_multiple_of(cfg.eval_every.max(1)) || self.finished();
         due.then(|| {
             let row = self.evaluate_now();
             self.state.metrics.push(row);
