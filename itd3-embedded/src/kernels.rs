@@ -26,9 +26,6 @@ pub mod sse2;
 /// Strided partial sums per dot product.
 pub const LANES: usize = 8;
 
-/// Rows the [`blocked`] kernel computes together, sharing each load of the input.
-pub const ROWS: usize = 4;
-
 /// The kernel this build runs: `"avx2"`, `"sse2"` or `"scalar"`.
 pub const KERNEL: &str = if cfg!(all(target_arch = "x86_64", target_feature = "avx2")) {
     "avx2"

@@ -2,8 +2,11 @@
 //! input is loaded once for four rows and eight independent sums hide the adder's latency.
 //! Each row sums in exactly the reference order of [`super::scalar`].
 
-use super::{f32_at, LANES, ROWS};
+use super::{f32_at, LANES};
 use itd3_core::weights::{DenseLayer, LayerWeights};
+
+/// Rows computed together, sharing each load of the input.
+pub const ROWS: usize = 4;
 
 /// [`LANES`] f32 partial sums and the operations the kernels need on them.
 pub trait Lanes: Copy {
