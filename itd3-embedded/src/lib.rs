@@ -41,8 +41,21 @@
 //!   38,144 bytes of `.text`; the no-panic firmware (load + `act` only) is 14,232 bytes.
 //! - RAM: `Policy` for ITD3 compact is 1,672 bytes (on the stack; `.data` 0, `.bss` 8).
 //! - Instructions per `act`, ITD3 compact (`itd3-firmware/count-instructions.sh`): 135,497
-//!   with f32 weights, 194,693 with int8 (the M4F has no int8-to-float SIMD, so weight-only
+//!   with f32 weights, 192,635 with int8 (the M4F has no int8-to-float SIMD, so weight-only
 //!   int8 costs a load, a convert and a move per weight: it saves flash, not time).
+//!
+//! ## Kernels and host speed
+//!
+//! Every dot product sums in one fixed order on every target (eight strided partial sums,
+//! separate multiply and add, never fused), so an action is bit-identical on the robot and on
+//! the host. The M4F runs the scalar kernel, one row at a time; on x86-64 a SIMD kernel takes
+//! four rows at a time (SSE2 in every build, AVX2 when the build enables it, e.g.
+//! `RUSTFLAGS="-C target-cpu=native"`); [`KERNEL`] names the one this build runs. Batch 1,
+//! one thread, on the 2-core AMD EPYC development machine (`cargo bench -p itd3-embedded
+//! --bench act`, medians): ITD3 paper 34.4 µs f32 / 54.7 µs int8 with SSE2, 22.7 / 22.4 µs
+//! with AVX2; ITD3 compact 2.89 / 5.12 µs with SSE2, 2.00 / 2.62 µs with AVX2. Reading the
+//! paper f32 file once, with no arithmetic, already takes 16.1 µs there (1.38 MB streams from
+//! L3 on every call).
 #![cfg_attr(not(test), no_std)]
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
