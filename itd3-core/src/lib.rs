@@ -17,6 +17,12 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+// Weight files are little-endian and are read in place as f32.
+#[cfg(target_endian = "big")]
+compile_error!(
+    "itd3-core reads little-endian weight files in place: big-endian targets are not supported"
+);
+
 #[cfg(any(feature = "alloc", test))]
 extern crate alloc;
 

@@ -1,4 +1,4 @@
-//! Dense-layer kernels reading weights in place from little-endian bytes.
+//! Dense-layer kernels reading weights in place (typed views of the weight file).
 //!
 //! Every dot product sums in one fixed order, the same on every target: [`LANES`] strided
 //! partial sums (lane `i` takes inputs `i, i + LANES, …`), each a separate multiply and add
@@ -35,11 +35,23 @@ pub const KERNEL: &str = if cfg!(all(target_arch = "x86_64", target_feature = "a
     "scalar"
 };
 
-#[inline(always)]
-fn f32_at(c: &[u8]) -> f32 {
-    match c {
-        [a, b, c, d] => f32::from_le_bytes([*a, *b, *c, *d]),
-        _ => 0.0,
+/// A stored weight: f32, or int8 whose row scale is applied after the dot product.
+pub trait Weight: Copy {
+    /// The weight as f32 (exact for both types).
+    fn value(self) -> f32;
+}
+
+impl Weight for f32 {
+    #[inline(always)]
+    fn value(self) -> f32 {
+        self
+    }
+}
+
+impl Weight for i8 {
+    #[inline(always)]
+    fn value(self) -> f32 {
+        self as f32
     }
 }
 
@@ -139,28 +151,26 @@ mod tests {
             let w = values(k as u64, out * inp);
             let b = values(100 + k as u64, out);
             let x = values(200 + k as u64, inp);
-            let q: Vec<u8> = w
+            let q: Vec<i8> = w
                 .iter()
-                .map(|v| (v * 60.0).clamp(-127.0, 127.0) as i8 as u8)
+                .map(|v| (v * 60.0).clamp(-127.0, 127.0) as i8)
                 .collect();
             let s = values(300 + k as u64, out);
-            let le = |v: &[f32]| -> Vec<u8> { v.iter().flat_map(|f| f.to_le_bytes()).collect() };
-            let (wb, bb, sb) = (le(&w), le(&b), le(&s));
             let shape = LayerShape { out, inp };
             let f32_layer = DenseLayer {
                 shape,
-                weights: LayerWeights::F32(&wb),
-                bias: &bb,
+                weights: LayerWeights::F32(&w),
+                bias: &b,
             };
             let int8_layer = DenseLayer {
                 shape,
                 weights: LayerWeights::Int8 {
                     values: &q,
-                    scales: &sb,
+                    scales: &s,
                 },
-                bias: &bb,
+                bias: &b,
             };
-            let qf: Vec<f32> = q.iter().map(|&v| v as i8 as f32).collect();
+            let qf: Vec<f32> = q.iter().map(|&v| v as f32).collect();
             let want_f32: Vec<u32> = (0..out)
                 .map(|r| (b[r] + reference_dot(&w[r * inp..][..inp], &x)).to_bits())
                 .collect();

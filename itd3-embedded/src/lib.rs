@@ -1,7 +1,8 @@
 //! `no_std`, allocation-free TD3/ITD3 policy inference from a weight file in flash.
 //!
-//! A [`Policy`] borrows a `&'static [u8]` weight file (e.g. `include_bytes!`) and reads every
-//! weight in place; the only RAM it uses is its activation scratch, an array whose length is a
+//! A [`Policy`] borrows a `&'static [u8]` weight file ([`include_weights!`] in firmware, which
+//! is `include_bytes!` at the 4-byte alignment the loader requires) and reads every weight in
+//! place; the only RAM it uses is its activation scratch, an array whose length is a
 //! const generic, so the memory a model needs is fixed before the firmware is flashed:
 //!
 //! ```
@@ -16,8 +17,8 @@
 //! # Ok(policy) }
 //! ```
 //!
-//! Loading validates everything once (frame, CRC, shapes, finiteness, and the specs the
-//! firmware was built for); [`Policy::act`] then cannot fail: its input is sanitised (NaN → 0,
+//! Loading validates everything once (frame, CRC, shapes, finiteness, 4-byte alignment of
+//! every f32 tensor, and the specs the firmware was built for); [`Policy::act`] then cannot fail: its input is sanitised (NaN → 0,
 //! clamped to `[-1, 1]`) and a non-finite result becomes the stop action, so the output is
 //! always finite and inside the velocity bounds.
 //!
@@ -38,11 +39,14 @@
 //! ## Measured on a Cortex-M4F (`itd3-firmware`, QEMU `mps2-an386`, release build)
 //!
 //! - Code: the whole golden-vector firmware (runtime, semihosting, formatting, startup) is
-//!   38,144 bytes of `.text`; the no-panic firmware (load + `act` only) is 14,232 bytes.
+//!   40,780 bytes of `.text`; the no-panic firmware (load + `act` only) is 17,264 bytes.
 //! - RAM: `Policy` for ITD3 compact is 1,672 bytes (on the stack; `.data` 0, `.bss` 8).
-//! - Instructions per `act`, ITD3 compact (`itd3-firmware/count-instructions.sh`): 135,497
-//!   with f32 weights, 192,635 with int8 (the M4F has no int8-to-float SIMD, so weight-only
-//!   int8 costs a load, a convert and a move per weight: it saves flash, not time).
+//! - Instructions per `act`, ITD3 compact (`itd3-firmware/count-instructions.sh`): 105,920
+//!   with f32 weights, 157,261 with int8. The f32 inner loop is two `vldr` and one `vmla` per
+//!   weight, the eight sums staying in FPU registers (weights are read as `&[f32]` in place,
+//!   which the 4-byte alignment of the format allows); the M4F has no int8-to-float SIMD, so
+//!   weight-only int8 adds a sign-extending load, a move and a convert per weight: it saves
+//!   flash, not time.
 //!
 //! ## Kernels and host speed
 //!
@@ -60,10 +64,12 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+mod embed;
 mod error;
 mod kernels;
 mod policy;
 
+pub use embed::Aligned;
 pub use error::Error;
 pub use itd3_core;
 pub use kernels::KERNEL;

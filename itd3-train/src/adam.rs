@@ -51,8 +51,8 @@ impl Adam {
     ) {
         self.t += 1;
         let (b1, b2) = (self.beta1, self.beta2);
-        let c1 = 1.0 - b1.powi(self.t.min(i32::MAX as u64) as i32);
-        let c2 = 1.0 - b2.powi(self.t.min(i32::MAX as u64) as i32);
+        let t = self.t.min(u32::MAX as u64) as u32;
+        let (c1, c2) = (1.0 - pow_by_squaring(b1, t), 1.0 - pow_by_squaring(b2, t));
         let k = AdamStep {
             b1,
             b2,
@@ -79,6 +79,23 @@ impl Adam {
                 .zip(self.v.chunks_mut(chunk))
                 .enumerate()
                 .for_each(job);
+        }
+    }
+}
+
+/// `x^n` by repeated squaring, the algorithm of the runtime's `powi` (`__powisf2`), written
+/// out so that a call the compiler can constant-fold gives the same bits as one it cannot
+/// (`f32::powi` is folded with a differently rounded method).
+fn pow_by_squaring(mut x: f32, mut n: u32) -> f32 {
+    let mut y = if n % 2 == 1 { x } else { 1.0 };
+    loop {
+        n >>= 1;
+        if n == 0 {
+            return y;
+        }
+        x *= x;
+        if n % 2 == 1 {
+            y *= x;
         }
     }
 }
@@ -203,6 +220,20 @@ mod tests {
         let mut t2 = vec![0.0, 10.0, 4.0];
         soft_update(&mut t2, &[1.0, 0.0, 4.0], 0.25, 2);
         assert_eq!(t2, vec![0.25, 7.5, 4.0]);
+    }
+
+    #[test]
+    fn pow_by_squaring_matches_powi_at_run_time() {
+        for &x in &[0.9f32, 0.999, 0.5, 1.0] {
+            for n in [0u32, 1, 2, 3, 7, 100, 12345] {
+                let runtime = std::hint::black_box(x).powi(std::hint::black_box(n as i32));
+                assert_eq!(
+                    pow_by_squaring(x, n).to_bits(),
+                    runtime.to_bits(),
+                    "{x}^{n}"
+                );
+            }
+        }
     }
 
     #[test]

@@ -82,35 +82,23 @@ pub fn policy_from_file(bytes: &[u8]) -> Result<Box<dyn Policy + Send>, WeightEr
         batch_size: 1,
         ..Td3Config::default()
     };
-    let le_f32 = |c: &[u8]| f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
     // copies layer `i` of the file into `layer`'s place in `p`
     let fill = |i: usize, layer: &Linear, p: &mut [f32]| -> Result<(), WeightError> {
         let d = file.layer(i).ok_or(WeightError::InvalidSpec)?;
         let (inp, out) = (layer.inp, layer.out);
         let w = &mut p[layer.offset..layer.offset + out * inp];
         match d.weights {
-            LayerWeights::F32(raw) => {
-                for (dst, c) in w.iter_mut().zip(raw.chunks_exact(4)) {
-                    *dst = le_f32(c);
-                }
-            }
+            LayerWeights::F32(src) => w.copy_from_slice(src),
             LayerWeights::Int8 { values, scales } => {
-                for ((r, row), c) in w
-                    .chunks_exact_mut(inp)
-                    .enumerate()
-                    .zip(scales.chunks_exact(4))
-                {
-                    let scale = le_f32(c);
-                    for (dst, &q) in row.iter_mut().zip(&values[r * inp..(r + 1) * inp]) {
-                        *dst = q as i8 as f32 * scale;
+                let rows = values.chunks_exact(inp).zip(scales);
+                for (row, (q, &scale)) in w.chunks_exact_mut(inp).zip(rows) {
+                    for (dst, &q) in row.iter_mut().zip(q) {
+                        *dst = q as f32 * scale;
                     }
                 }
             }
         }
-        let b = &mut p[layer.offset + out * inp..layer.offset + out * inp + out];
-        for (dst, c) in b.iter_mut().zip(d.bias.chunks_exact(4)) {
-            *dst = le_f32(c);
-        }
+        p[layer.offset + out * inp..layer.offset + out * inp + out].copy_from_slice(d.bias);
         Ok(())
     };
     Ok(match m.arch {

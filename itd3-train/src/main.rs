@@ -57,6 +57,16 @@ enum Command {
     /// Copy a finished run's weight files into weights/ with metadata, and regenerate
     /// weights/README.md from all metadata there.
     Ship(ShipArgs),
+    /// Rewrite weight files of an older format version in the current one, in place
+    /// (atomically; every value unchanged).
+    Upgrade(UpgradeArgs),
+}
+
+#[derive(Args)]
+struct UpgradeArgs {
+    /// Weight files to rewrite.
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
 }
 
 #[derive(Args)]
@@ -257,6 +267,7 @@ fn main() -> ExitCode {
         Some(Command::Export(a)) => export(a),
         Some(Command::Compare(a)) => compare(a),
         Some(Command::Ship(a)) => ship(a),
+        Some(Command::Upgrade(a)) => upgrade(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -577,6 +588,26 @@ fn export(args: ExportArgs) -> Result<(), RunError> {
         bytes.len(),
         enc
     );
+    Ok(())
+}
+
+fn upgrade(args: UpgradeArgs) -> Result<(), RunError> {
+    for path in &args.files {
+        let bytes = std::fs::read(path).map_err(|source| RunError::Io {
+            what: "cannot read weight file",
+            path: path.display().to_string(),
+            source,
+        })?;
+        let current = itd3_core::weights::upgrade(&bytes)
+            .map_err(|e| RunError::Weights(format!("{}: {e}", path.display())))?;
+        let version = itd3_core::weights::FORMAT_VERSION;
+        if current == bytes {
+            out!("{}: already format version {version}", path.display());
+        } else {
+            itd3_train::run::write_atomic(path, &current)?;
+            out!("{}: rewritten in format version {version}", path.display());
+        }
+    }
     Ok(())
 }
 

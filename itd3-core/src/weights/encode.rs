@@ -5,7 +5,8 @@ use alloc::string::String;
 use alloc::vec::Vec;
 
 use super::{
-    crc32, DType, Encoding, Header, Tensor, WeightError, WeightFile, FORMAT_VERSION, MAGIC,
+    crc32, Bytes, DType, Encoding, Header, Tensor, WeightError, WeightFile, FORMAT_VERSION,
+    FRAME_LEN, MAGIC,
 };
 use crate::math::quantize_row;
 use crate::obs::ObsSpec;
@@ -21,16 +22,39 @@ pub struct LayerParams<'a> {
 }
 
 /// Frames already-built tensors into a file without checking them (for tests and tools that
-/// need to craft files; [`encode`] is the checked path).
+/// need to craft files; [`encode`] is the checked path). Each tensor's `pad` is replaced by
+/// the 0–3 zero bytes that put its values on a 4-byte boundary of the file.
 pub fn encode_raw(header: &Header, tensors: &[Tensor<'_>]) -> Vec<u8> {
-    let payload = postcard::to_allocvec(&(header, tensors)).unwrap_or_default();
-    let mut out = Vec::with_capacity(super::FRAME_LEN + payload.len());
+    const ZEROS: [u8; 3] = [0; 3];
+    // bytes of the file before the first tensor: frame, header, the tensor count's varint
+    let mut offset = FRAME_LEN + serialized_len(header) + serialized_len(&tensors.len());
+    let padded: Vec<Tensor<'_>> = tensors
+        .iter()
+        .map(|t| {
+            let fields = serialized_len(&(t.name, t.dtype, t.rows, t.cols));
+            // the pad's own length is one varint byte (it is at most 3)
+            let unpadded_start = offset + fields + 1 + serialized_len(&t.data.0.len());
+            let pad = (4 - unpadded_start % 4) % 4;
+            offset = unpadded_start + pad + t.data.0.len();
+            Tensor {
+                pad: Bytes(&ZEROS[..pad]),
+                ..*t
+            }
+        })
+        .collect();
+    let payload = postcard::to_allocvec(&(header, &padded[..])).unwrap_or_default();
+    let mut out = Vec::with_capacity(FRAME_LEN + payload.len());
     out.extend_from_slice(&MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
     out.extend_from_slice(&(payload.len() as u32).to_le_bytes());
     out.extend_from_slice(&crc32(&payload).to_le_bytes());
     out.extend_from_slice(&payload);
     out
+}
+
+/// Bytes `value` takes in postcard.
+fn serialized_len<T: serde::Serialize + ?Sized>(value: &T) -> usize {
+    postcard::to_allocvec(value).map_or(0, |v| v.len())
 }
 
 fn le_bytes(values: &[f32]) -> Vec<u8> {
@@ -101,7 +125,8 @@ pub fn encode(
             dtype: *dtype,
             rows: *rows,
             cols: *cols,
-            data: super::Bytes(data),
+            pad: Bytes(&[]),
+            data: Bytes(data),
         })
         .collect();
     let header = Header {
@@ -141,4 +166,45 @@ pub fn synthetic(
         .map(|(w, b)| LayerParams { weight: w, bias: b })
         .collect();
     encode(model, obs, encoding, &layers)
+}
+
+/// A version-1 tensor: the current one without `pad` (its values could start anywhere).
+#[derive(serde::Deserialize)]
+struct TensorV1<'a> {
+    name: &'a str,
+    dtype: DType,
+    rows: u32,
+    cols: u32,
+    #[serde(borrow)]
+    data: Bytes<'a>,
+}
+
+/// Rewrites a weight file of an older format version in the current one, every value
+/// unchanged; a current file is only validated and returned as it is.
+pub fn upgrade(bytes: &[u8]) -> Result<Vec<u8>, WeightError> {
+    let (version, payload) = super::unframe(bytes)?;
+    match version {
+        FORMAT_VERSION => {
+            WeightFile::decode(bytes)?;
+            Ok(bytes.to_vec())
+        }
+        1 => {
+            let (header, old): (Header, Vec<TensorV1<'_>>) = postcard::from_bytes(payload)?;
+            let tensors: Vec<Tensor<'_>> = old
+                .iter()
+                .map(|t| Tensor {
+                    name: t.name,
+                    dtype: t.dtype,
+                    rows: t.rows,
+                    cols: t.cols,
+                    pad: Bytes(&[]),
+                    data: t.data,
+                })
+                .collect();
+            let out = encode_raw(&header, &tensors);
+            WeightFile::decode(&out)?;
+            Ok(out)
+        }
+        found => Err(WeightError::UnsupportedVersion { found }),
+    }
 }

@@ -79,6 +79,12 @@ pub enum WeightError {
         /// Position in the file.
         index: usize,
     },
+    /// f32 tensor `index` does not start on a 4-byte boundary in memory: the file is kept at
+    /// an unaligned address (or was not padded by the encoder).
+    Misaligned {
+        /// Position in the file.
+        index: usize,
+    },
     /// Tensor `index` holds a NaN or infinity.
     NonFinite {
         /// Position in the file.
@@ -108,7 +114,7 @@ impl core::fmt::Display for WeightError {
             WeightError::BadMagic => write!(f, "not an itd3 weight file (bad magic bytes)"),
             WeightError::UnsupportedVersion { found } => write!(
                 f,
-                "weight file format version {found} is not supported (this build reads version {})",
+                "weight file format version {found} is not supported (this build reads version {}; `itd3-train upgrade FILE` rewrites an older file)",
                 super::FORMAT_VERSION
             ),
             WeightError::CrcMismatch { stored, computed } => write!(
@@ -147,6 +153,10 @@ impl core::fmt::Display for WeightError {
             WeightError::TensorLength { index } => {
                 write!(f, "tensor {index} holds the wrong number of bytes for its shape")
             }
+            WeightError::Misaligned { index } => write!(
+                f,
+                "tensor {index} is not 4-byte aligned in memory: keep the weight file at a 4-byte aligned address (in firmware, embed it with itd3_embedded::include_weights!)"
+            ),
             WeightError::NonFinite { index } => {
                 write!(f, "tensor {index} holds a NaN or infinite value")
             }

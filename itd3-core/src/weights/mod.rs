@@ -9,6 +9,13 @@
 //! 14      …     payload: postcard of (Header, [Tensor])
 //! ```
 //!
+//! Each tensor's values are preceded by 0–3 padding bytes chosen by the encoder so that they
+//! start at a multiple of 4 bytes from the start of the file. A file kept at a 4-byte aligned
+//! address (any heap buffer; `itd3_embedded::include_weights!` for flash) therefore lets the
+//! runtime view f32 tensors as `&[f32]` in place, which lets the compiler load them straight
+//! into FPU registers. Values are little-endian, so views are only offered on little-endian
+//! targets (all the ones we build for; `itd3-core` refuses to compile for big-endian ones).
+//!
 //! Tensors come in a canonical order: for each inference layer of the [`ModelSpec`]
 //! (`ModelSpec::layer_name`), `<layer>.weight` (rows = out, cols = in, row-major), then for the
 //! int8 encoding `<layer>.scale` (out × 1, f32), then `<layer>.bias` (out × 1, f32). Values are
@@ -26,7 +33,7 @@ mod encode;
 
 pub use crc::crc32;
 #[cfg(any(feature = "alloc", test))]
-pub use encode::{encode, encode_raw, synthetic, LayerParams};
+pub use encode::{encode, encode_raw, synthetic, upgrade, LayerParams};
 pub use error::WeightError;
 
 use serde::{Deserialize, Serialize};
@@ -37,7 +44,7 @@ use crate::spec::{LayerShape, ModelSpec, MAX_LAYERS};
 /// The four bytes every weight file starts with.
 pub const MAGIC: [u8; 4] = *b"ITD3";
 /// The format version this build reads and writes.
-pub const FORMAT_VERSION: u16 = 1;
+pub const FORMAT_VERSION: u16 = 2;
 /// Bytes before the payload: magic, version, length, CRC.
 pub const FRAME_LEN: usize = 14;
 /// The most tensors a file may hold (weight, scale, bias for each of [`MAX_LAYERS`] layers).
@@ -109,6 +116,9 @@ pub struct Tensor<'a> {
     pub rows: u32,
     /// Columns (input features for weights, 1 otherwise).
     pub cols: u32,
+    /// 0–3 zero bytes that put `data` on a 4-byte boundary of the file (set by the encoder).
+    #[serde(borrow)]
+    pub pad: Bytes<'a>,
     /// `rows · cols` little-endian elements.
     #[serde(borrow)]
     pub data: Bytes<'a>,
@@ -117,14 +127,14 @@ pub struct Tensor<'a> {
 /// Weights of one dense layer, viewed in place.
 #[derive(Clone, Copy, Debug)]
 pub enum LayerWeights<'a> {
-    /// `out · inp` little-endian f32, row-major.
-    F32(&'a [u8]),
-    /// `out · inp` int8, row-major, and `out` little-endian f32 scales.
+    /// `out · inp` f32, row-major.
+    F32(&'a [f32]),
+    /// `out · inp` int8, row-major, and `out` f32 scales.
     Int8 {
         /// Quantised weights.
-        values: &'a [u8],
+        values: &'a [i8],
         /// Per-row scales.
-        scales: &'a [u8],
+        scales: &'a [f32],
     },
 }
 
@@ -135,8 +145,8 @@ pub struct DenseLayer<'a> {
     pub shape: LayerShape,
     /// The weight matrix.
     pub weights: LayerWeights<'a>,
-    /// `out` little-endian f32 biases.
-    pub bias: &'a [u8],
+    /// `out` biases.
+    pub bias: &'a [f32],
 }
 
 /// A decoded and fully validated weight file borrowing its bytes.
@@ -159,6 +169,12 @@ fn tensor_roles(encoding: Encoding) -> &'static [(&'static str, DType)] {
     }
 }
 
+/// `bytes` as f32 in place: `None` unless it starts on a 4-byte boundary and holds whole
+/// values. (Little-endian targets only, where the bytes are the values' own layout.)
+fn f32_view(bytes: &[u8]) -> Option<&[f32]> {
+    bytemuck::try_cast_slice(bytes).ok()
+}
+
 /// Reads little-endian f32 values from a byte slice (a trailing partial element is ignored).
 pub fn f32_values(bytes: &[u8]) -> impl Iterator<Item = f32> + '_ {
     bytes
@@ -166,10 +182,48 @@ pub fn f32_values(bytes: &[u8]) -> impl Iterator<Item = f32> + '_ {
         .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
 }
 
+/// Checks magic, length and CRC; returns the format version and the payload.
+fn unframe(bytes: &[u8]) -> Result<(u16, &[u8]), WeightError> {
+    let Some((frame, rest)) = bytes.split_first_chunk::<FRAME_LEN>() else {
+        if bytes.len() >= 4 && bytes[..4] != MAGIC {
+            return Err(WeightError::BadMagic);
+        }
+        return Err(WeightError::Truncated {
+            needed: FRAME_LEN,
+            found: bytes.len(),
+        });
+    };
+    if frame[0..4] != MAGIC {
+        return Err(WeightError::BadMagic);
+    }
+    let version = u16::from_le_bytes([frame[4], frame[5]]);
+    let len = u32::from_le_bytes([frame[6], frame[7], frame[8], frame[9]]) as usize;
+    let stored = u32::from_le_bytes([frame[10], frame[11], frame[12], frame[13]]);
+    if rest.len() < len {
+        return Err(WeightError::Truncated {
+            needed: FRAME_LEN.saturating_add(len),
+            found: bytes.len(),
+        });
+    }
+    if rest.len() > len {
+        return Err(WeightError::TrailingBytes {
+            extra: rest.len() - len,
+        });
+    }
+    let computed = crc32(rest);
+    if computed != stored {
+        return Err(WeightError::CrcMismatch { stored, computed });
+    }
+    Ok((version, rest))
+}
+
 impl<'a> WeightFile<'a> {
     /// Decodes and validates a weight file; never panics, whatever the bytes.
     pub fn decode(bytes: &'a [u8]) -> Result<Self, WeightError> {
-        let payload = Self::unframe(bytes)?;
+        let (version, payload) = unframe(bytes)?;
+        if version != FORMAT_VERSION {
+            return Err(WeightError::UnsupportedVersion { found: version });
+        }
         let (header, tensors): (Header, heapless::Vec<Tensor<'a>, MAX_TENSORS>) =
             match postcard::take_from_bytes(payload) {
                 Ok((value, [])) => value,
@@ -178,44 +232,6 @@ impl<'a> WeightFile<'a> {
             };
         Self::validate(&header, &tensors)?;
         Ok(Self { header, tensors })
-    }
-
-    /// Checks magic, version, length and CRC; returns the payload.
-    fn unframe(bytes: &'a [u8]) -> Result<&'a [u8], WeightError> {
-        let Some((frame, rest)) = bytes.split_first_chunk::<FRAME_LEN>() else {
-            if bytes.len() >= 4 && bytes[..4] != MAGIC {
-                return Err(WeightError::BadMagic);
-            }
-            return Err(WeightError::Truncated {
-                needed: FRAME_LEN,
-                found: bytes.len(),
-            });
-        };
-        if frame[0..4] != MAGIC {
-            return Err(WeightError::BadMagic);
-        }
-        let version = u16::from_le_bytes([frame[4], frame[5]]);
-        if version != FORMAT_VERSION {
-            return Err(WeightError::UnsupportedVersion { found: version });
-        }
-        let len = u32::from_le_bytes([frame[6], frame[7], frame[8], frame[9]]) as usize;
-        let stored = u32::from_le_bytes([frame[10], frame[11], frame[12], frame[13]]);
-        if rest.len() < len {
-            return Err(WeightError::Truncated {
-                needed: FRAME_LEN.saturating_add(len),
-                found: bytes.len(),
-            });
-        }
-        if rest.len() > len {
-            return Err(WeightError::TrailingBytes {
-                extra: rest.len() - len,
-            });
-        }
-        let computed = crc32(rest);
-        if computed != stored {
-            return Err(WeightError::CrcMismatch { stored, computed });
-        }
-        Ok(rest)
     }
 
     /// Checks specs and every tensor against them.
@@ -271,6 +287,9 @@ impl<'a> WeightFile<'a> {
                 return Err(WeightError::TensorLength { index });
             }
             if dtype == DType::F32 {
+                if f32_view(t.data.0).is_none() {
+                    return Err(WeightError::Misaligned { index });
+                }
                 for v in f32_values(t.data.0) {
                     if !v.is_finite() {
                         return Err(WeightError::NonFinite { index });
@@ -306,7 +325,8 @@ impl<'a> WeightFile<'a> {
         &self.tensors
     }
 
-    /// Inference layer `i` (in `ModelSpec::layer_name` order), `None` past the last.
+    /// Inference layer `i` (in `ModelSpec::layer_name` order), `None` past the last; its
+    /// values are typed views of the file's bytes, which validation has found aligned.
     pub fn layer(&self, i: usize) -> Option<DenseLayer<'a>> {
         if i >= self.header.model.layer_count() {
             return None;
@@ -319,8 +339,8 @@ impl<'a> WeightFile<'a> {
                 };
                 Some(DenseLayer {
                     shape,
-                    weights: LayerWeights::F32(w.data.0),
-                    bias: b.data.0,
+                    weights: LayerWeights::F32(f32_view(w.data.0)?),
+                    bias: f32_view(b.data.0)?,
                 })
             }
             Encoding::Int8 => {
@@ -330,10 +350,10 @@ impl<'a> WeightFile<'a> {
                 Some(DenseLayer {
                     shape,
                     weights: LayerWeights::Int8 {
-                        values: w.data.0,
-                        scales: s.data.0,
+                        values: bytemuck::try_cast_slice(w.data.0).ok()?,
+                        scales: f32_view(s.data.0)?,
                     },
-                    bias: b.data.0,
+                    bias: f32_view(b.data.0)?,
                 })
             }
         }

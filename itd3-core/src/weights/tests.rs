@@ -82,8 +82,8 @@ fn f32_round_trip_is_exact() {
             let LayerWeights::F32(wb) = layer.weights else {
                 panic!("f32 file gave int8 weights")
             };
-            assert_eq!(f32_values(wb).collect::<Vec<_>>(), *w);
-            assert_eq!(f32_values(layer.bias).collect::<Vec<_>>(), *b);
+            assert_eq!(wb, &w[..]);
+            assert_eq!(layer.bias, &b[..]);
         }
         assert!(wf.layer(model.layer_count()).is_none());
     }
@@ -98,10 +98,9 @@ fn int8_round_trip_within_half_a_step() {
         let LayerWeights::Int8 { values, scales } = layer.weights else {
             panic!("int8 file gave f32 weights")
         };
-        let scales: Vec<f32> = f32_values(scales).collect();
         for (k, (q, v)) in values.iter().zip(w).enumerate() {
             let s = scales[k / layer.shape.inp];
-            assert!((*q as i8 as f32 * s - v).abs() <= s * 0.5 + 1e-6);
+            assert!((*q as f32 * s - v).abs() <= s * 0.5 + 1e-6);
         }
     }
     let (f32_bytes, _) = file(Arch::Itd3, Encoding::F32);
@@ -155,12 +154,14 @@ fn frame_errors() {
         WeightFile::decode(b"NOPE").unwrap_err(),
         WeightError::BadMagic
     );
-    let mut v2 = bytes.clone();
-    v2[4] = 2;
-    assert_eq!(
-        WeightFile::decode(&v2).unwrap_err(),
-        WeightError::UnsupportedVersion { found: 2 }
-    );
+    for other in [1u16, FORMAT_VERSION + 1] {
+        let mut v = bytes.clone();
+        v[4..6].copy_from_slice(&other.to_le_bytes());
+        assert_eq!(
+            WeightFile::decode(&v).unwrap_err(),
+            WeightError::UnsupportedVersion { found: other }
+        );
+    }
     let mut flipped = bytes.clone();
     let last = flipped.len() - 1;
     flipped[last] ^= 0x40;
@@ -334,4 +335,68 @@ proptest! {
         }
         let _ = WeightFile::decode(&m[..cut % (m.len() + 1)]);
     }
+}
+
+#[test]
+fn every_f32_tensor_starts_on_a_4_byte_boundary_of_the_file() {
+    for arch in [Arch::Td3, Arch::Itd3] {
+        for encoding in [Encoding::F32, Encoding::Int8] {
+            let (bytes, _) = file(arch, encoding);
+            let wf = WeightFile::decode(&bytes).unwrap();
+            for t in wf.tensors() {
+                let offset = t.data.0.as_ptr() as usize - bytes.as_ptr() as usize;
+                assert_eq!(offset % 4, 0, "{} at offset {offset}", t.name);
+                assert!(t.pad.0.len() < 4 && t.pad.0.iter().all(|&b| b == 0));
+            }
+        }
+    }
+}
+
+#[test]
+fn a_file_at_an_unaligned_address_is_refused_with_a_typed_error() {
+    let (bytes, _) = file(Arch::Itd3, Encoding::F32);
+    // a u32 buffer is 4-byte aligned; the file copied 1 byte in is not
+    let mut words = vec![0u32; bytes.len() / 4 + 2];
+    let buf: &mut [u8] = bytemuck::cast_slice_mut(&mut words);
+    buf[1..1 + bytes.len()].copy_from_slice(&bytes);
+    let shifted = &buf[1..1 + bytes.len()];
+    assert!(matches!(
+        WeightFile::decode(shifted),
+        Err(WeightError::Misaligned { .. })
+    ));
+    buf[4..4 + bytes.len()].copy_from_slice(&bytes);
+    assert!(WeightFile::decode(&buf[4..4 + bytes.len()]).is_ok());
+}
+
+#[test]
+fn upgrade_rewrites_a_version_1_file_with_every_value_unchanged() {
+    for encoding in [Encoding::F32, Encoding::Int8] {
+        let (bytes, _) = file(Arch::Itd3, encoding);
+        let current = WeightFile::decode(&bytes).unwrap();
+        // the same file in format 1: tensors without `pad`, values wherever they fall
+        let v1_tensors: Vec<_> = current
+            .tensors()
+            .iter()
+            .map(|t| (t.name, t.dtype, t.rows, t.cols, t.data))
+            .collect();
+        let payload = postcard::to_allocvec(&(current.header, v1_tensors)).unwrap();
+        let mut v1 = MAGIC.to_vec();
+        v1.extend_from_slice(&1u16.to_le_bytes());
+        v1.extend_from_slice(&(payload.len() as u32).to_le_bytes());
+        v1.extend_from_slice(&crc32(&payload).to_le_bytes());
+        v1.extend_from_slice(&payload);
+        assert_eq!(
+            WeightFile::decode(&v1).unwrap_err(),
+            WeightError::UnsupportedVersion { found: 1 }
+        );
+        let upgraded = upgrade(&v1).unwrap();
+        assert_eq!(upgraded, bytes, "{encoding:?}");
+        assert_eq!(upgrade(&bytes).unwrap(), bytes);
+    }
+    let mut future = file(Arch::Td3, Encoding::F32).0;
+    future[4..6].copy_from_slice(&(FORMAT_VERSION + 1).to_le_bytes());
+    assert!(matches!(
+        upgrade(&future),
+        Err(WeightError::UnsupportedVersion { .. })
+    ));
 }

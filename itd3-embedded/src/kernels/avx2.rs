@@ -5,9 +5,8 @@
 use super::blocked::Lanes;
 use super::LANES;
 use safe_arch::{
-    add_m256, cast_to_m256_from_m256i, convert_to_i32_m256i_from_lower8_i8_m128i,
-    convert_to_m256_from_i32_m256i, load_unaligned_m256, load_unaligned_m256i, m256, mul_m256,
-    set_i64_m128i_s, zeroed_m256,
+    add_m256, convert_to_i32_m256i_from_lower8_i8_m128i, convert_to_m256_from_i32_m256i,
+    load_unaligned_m256, m256, mul_m256, set_i64_m128i_s, zeroed_m256,
 };
 
 /// Eight f32 lanes in one 256-bit register.
@@ -29,22 +28,10 @@ impl Lanes for Avx2Lanes {
     }
 
     #[inline(always)]
-    fn from_le_f32_bytes(c: &[u8]) -> Self {
-        // x86 is little-endian: the bytes are the floats' bit patterns as they stand
-        match <&[u8; 4 * LANES]>::try_from(c) {
-            Ok(c) => {
-                let c: [i8; 4 * LANES] = c.map(|b| b as i8);
-                Self(cast_to_m256_from_m256i(load_unaligned_m256i(&c)))
-            }
-            Err(_) => Self::zero(),
-        }
-    }
-
-    #[inline(always)]
-    fn from_i8_bytes(c: &[u8]) -> Self {
-        match <[u8; LANES]>::try_from(c) {
+    fn from_i8s(q: &[i8]) -> Self {
+        match <[i8; LANES]>::try_from(q) {
             Ok(bytes) => {
-                let v = set_i64_m128i_s(i64::from_le_bytes(bytes));
+                let v = set_i64_m128i_s(i64::from_le_bytes(bytes.map(|b| b as u8)));
                 Self(convert_to_m256_from_i32_m256i(
                     convert_to_i32_m256i_from_lower8_i8_m128i(v),
                 ))

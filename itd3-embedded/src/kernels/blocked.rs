@@ -2,159 +2,143 @@
 //! input is loaded once for four rows and eight independent sums hide the adder's latency.
 //! Each row sums in exactly the reference order of [`super::scalar`].
 
-use super::{f32_at, LANES};
+use super::{Weight, LANES};
 use itd3_core::weights::{DenseLayer, LayerWeights};
 
 /// Rows computed together, sharing each load of the input.
 pub const ROWS: usize = 4;
 
-/// [`LANES`] f32 partial sums and the operations the kernels need on them.
+/// [`LANES`] f32 partial sums and the operations the kernel needs on them.
 pub trait Lanes: Copy {
     /// All lanes zero.
     fn zero() -> Self;
     /// Lanes from `LANES` floats (zeros if `x` has another length).
     fn from_f32s(x: &[f32]) -> Self;
-    /// Lanes from `4 · LANES` bytes of little-endian f32 (zeros for another length).
-    fn from_le_f32_bytes(c: &[u8]) -> Self;
     /// Lanes from `LANES` int8 values (zeros for another length).
-    fn from_i8_bytes(c: &[u8]) -> Self;
+    fn from_i8s(q: &[i8]) -> Self;
     /// `self + w · x` lane by lane, rounding after the product and after the sum.
     fn add_product(self, w: Self, x: Self) -> Self;
     /// The lanes as an array, lane 0 first.
     fn to_array(self) -> [f32; LANES];
 }
 
-/// How one encoding stores a weight.
-trait Weight {
-    /// Bytes per weight.
-    const BYTES: usize;
-    /// `LANES` weights from `LANES · BYTES` bytes.
-    fn lanes<L: Lanes>(c: &[u8]) -> L;
-    /// One weight from `BYTES` bytes.
-    fn one(c: &[u8]) -> f32;
+/// A weight type the lanes can load.
+trait LoadLanes: Weight {
+    /// `LANES` weights as lanes.
+    fn lanes<L: Lanes>(c: &[Self]) -> L;
 }
 
-/// Little-endian f32 weights.
-struct F32;
-
-impl Weight for F32 {
-    const BYTES: usize = 4;
+impl LoadLanes for f32 {
     #[inline(always)]
-    fn lanes<L: Lanes>(c: &[u8]) -> L {
-        L::from_le_f32_bytes(c)
-    }
-    #[inline(always)]
-    fn one(c: &[u8]) -> f32 {
-        f32_at(c)
+    fn lanes<L: Lanes>(c: &[f32]) -> L {
+        L::from_f32s(c)
     }
 }
 
-/// Symmetric int8 weights (the row scale is applied after the dot product).
-struct Int8;
-
-impl Weight for Int8 {
-    const BYTES: usize = 1;
+impl LoadLanes for i8 {
     #[inline(always)]
-    fn lanes<L: Lanes>(c: &[u8]) -> L {
-        L::from_i8_bytes(c)
-    }
-    #[inline(always)]
-    fn one(c: &[u8]) -> f32 {
-        match c {
-            [w] => (*w as i8) as f32,
-            _ => 0.0,
-        }
+    fn lanes<L: Lanes>(c: &[i8]) -> L {
+        L::from_i8s(c)
     }
 }
 
 /// The lanes in order, then the leftover products of `w` and `x` in order.
 #[inline(always)]
-fn finish<W: Weight>(acc: [f32; LANES], w: &[u8], x: &[f32]) -> f32 {
+fn finish<W: Weight>(acc: [f32; LANES], w: &[W], x: &[f32]) -> f32 {
     let mut s = 0.0;
     for a in acc {
         s += a;
     }
     let mut tail = 0.0;
-    for (w, xv) in w.chunks_exact(W::BYTES).zip(x) {
-        tail += W::one(w) * xv;
+    for (&w, xv) in w.iter().zip(x) {
+        tail += w.value() * xv;
     }
     s + tail
 }
 
+/// `s` split after its whole `LANES`-chunks up to `n` elements (`n` a multiple of `LANES`).
+#[inline(always)]
+fn split<T>(s: &[T], n: usize) -> (&[T], &[T]) {
+    s.split_at_checked(n).unwrap_or((&[], s))
+}
+
 /// The dot product of one row with `x`, in the fixed order.
 #[inline(always)]
-fn dot1<W: Weight, L: Lanes>(r0: &[u8], x: &[f32]) -> f32 {
+fn dot1<W: LoadLanes, L: Lanes>(r0: &[W], x: &[f32]) -> f32 {
+    // whole chunks and the tails split off first: the chunk loop then has a single counter
+    let n = r0.len().min(x.len()) / LANES * LANES;
+    let ((w0, t0), (xh, xt)) = (split(r0, n), split(x, n));
     let mut a0 = L::zero();
-    let mut c0 = r0.chunks_exact(W::BYTES * LANES);
-    let mut xc = x.chunks_exact(LANES);
-    for (w0, xv) in (&mut c0).zip(&mut xc) {
-        a0 = a0.add_product(W::lanes(w0), L::from_f32s(xv));
+    for (w, xv) in w0.chunks_exact(LANES).zip(xh.chunks_exact(LANES)) {
+        a0 = a0.add_product(W::lanes(w), L::from_f32s(xv));
     }
-    finish::<W>(a0.to_array(), c0.remainder(), xc.remainder())
+    finish(a0.to_array(), t0, xt)
 }
 
 /// The dot products of four rows with `x`, each row in exactly [`dot1`]'s order.
 #[inline(always)]
-fn dot4<W: Weight, L: Lanes>([r0, r1, r2, r3]: [&[u8]; ROWS], x: &[f32]) -> [f32; ROWS] {
-    let chunk = W::BYTES * LANES;
+fn dot4<W: LoadLanes, L: Lanes>([r0, r1, r2, r3]: [&[W]; ROWS], x: &[f32]) -> [f32; ROWS] {
+    let n = [r0.len(), r1.len(), r2.len(), r3.len(), x.len()]
+        .into_iter()
+        .fold(usize::MAX, usize::min)
+        / LANES
+        * LANES;
+    let ((w0, t0), (w1, t1), (w2, t2), (w3, t3)) =
+        (split(r0, n), split(r1, n), split(r2, n), split(r3, n));
+    let (xh, xt) = split(x, n);
     let (mut a0, mut a1, mut a2, mut a3) = (L::zero(), L::zero(), L::zero(), L::zero());
-    let mut c0 = r0.chunks_exact(chunk);
-    let mut c1 = r1.chunks_exact(chunk);
-    let mut c2 = r2.chunks_exact(chunk);
-    let mut c3 = r3.chunks_exact(chunk);
-    let mut xc = x.chunks_exact(LANES);
-    let rows = (&mut c0).zip(&mut c1).zip(&mut c2).zip(&mut c3);
-    for (xv, (((w0, w1), w2), w3)) in (&mut xc).zip(rows) {
+    let rows = w0
+        .chunks_exact(LANES)
+        .zip(w1.chunks_exact(LANES))
+        .zip(w2.chunks_exact(LANES))
+        .zip(w3.chunks_exact(LANES));
+    for (xv, (((c0, c1), c2), c3)) in xh.chunks_exact(LANES).zip(rows) {
         let xv = L::from_f32s(xv);
-        a0 = a0.add_product(W::lanes(w0), xv);
-        a1 = a1.add_product(W::lanes(w1), xv);
-        a2 = a2.add_product(W::lanes(w2), xv);
-        a3 = a3.add_product(W::lanes(w3), xv);
+        a0 = a0.add_product(W::lanes(c0), xv);
+        a1 = a1.add_product(W::lanes(c1), xv);
+        a2 = a2.add_product(W::lanes(c2), xv);
+        a3 = a3.add_product(W::lanes(c3), xv);
     }
-    let xt = xc.remainder();
     [
-        finish::<W>(a0.to_array(), c0.remainder(), xt),
-        finish::<W>(a1.to_array(), c1.remainder(), xt),
-        finish::<W>(a2.to_array(), c2.remainder(), xt),
-        finish::<W>(a3.to_array(), c3.remainder(), xt),
+        finish(a0.to_array(), t0, xt),
+        finish(a1.to_array(), t1, xt),
+        finish(a2.to_array(), t2, xt),
+        finish(a3.to_array(), t3, xt),
     ]
 }
 
-/// `y = s ⊙ (W x) + b`, [`ROWS`] rows at a time, then one at a time; `scale(i)` is row `i`'s
-/// scale, `None` for f32 weights (no multiplication at all).
+/// `y = s ⊙ (W x) + b`, [`ROWS`] rows at a time, then one at a time; `scales` is `None` for
+/// f32 weights (no multiplication at all).
 #[inline(always)]
-fn dense_rows<W: Weight, L: Lanes>(
-    w: &[u8],
+fn dense_rows<W: LoadLanes, L: Lanes>(
+    w: &[W],
     inp: usize,
-    bias: &[u8],
-    scale: impl Fn(usize) -> Option<f32>,
+    bias: &[f32],
+    scales: Option<&[f32]>,
     x: &[f32],
     y: &mut [f32],
 ) {
-    // `.max(1)` after the product: provably non-zero, so `chunks_exact` cannot panic
-    let row_bytes = inp.wrapping_mul(W::BYTES).max(1);
-    let mut rows = w.chunks_exact(row_bytes);
-    let mut bias = bias.chunks_exact(4);
-    let mut out = |i: usize, yo: &mut f32, d: f32| {
-        let b = bias.next().map_or(0.0, f32_at);
-        *yo = match scale(i) {
-            Some(s) => b + s * d,
+    // `.max(1)`: provably non-zero, so `chunks_exact` cannot panic
+    let mut rows = w.chunks_exact(inp.max(1));
+    let mut bias = bias.iter();
+    let mut scales = scales.map(|s| s.iter());
+    let mut out = |yo: &mut f32, d: f32| {
+        let b = bias.next().copied().unwrap_or(0.0);
+        *yo = match scales.as_mut() {
+            Some(s) => b + s.next().copied().unwrap_or(0.0) * d,
             None => b + d,
         };
     };
     let mut y_blocks = y.chunks_exact_mut(ROWS);
-    let mut i = 0;
     for yb in &mut y_blocks {
-        let block: [&[u8]; ROWS] = core::array::from_fn(|_| rows.next().unwrap_or(&[]));
+        let block: [&[W]; ROWS] = core::array::from_fn(|_| rows.next().unwrap_or(&[]));
         for (yo, d) in yb.iter_mut().zip(dot4::<W, L>(block, x)) {
-            out(i, yo, d);
-            i += 1;
+            out(yo, d);
         }
     }
     for yo in y_blocks.into_remainder() {
         let d = dot1::<W, L>(rows.next().unwrap_or(&[]), x);
-        out(i, yo, d);
-        i += 1;
+        out(yo, d);
     }
 }
 
@@ -163,10 +147,9 @@ fn dense_rows<W: Weight, L: Lanes>(
 pub fn dense<L: Lanes>(layer: &DenseLayer<'_>, x: &[f32], y: &mut [f32]) {
     let inp = layer.shape.inp;
     match layer.weights {
-        LayerWeights::F32(w) => dense_rows::<F32, L>(w, inp, layer.bias, |_| None, x, y),
+        LayerWeights::F32(w) => dense_rows::<f32, L>(w, inp, layer.bias, None, x, y),
         LayerWeights::Int8 { values, scales } => {
-            let scale = |i: usize| Some(scales.get(4 * i..4 * i + 4).map_or(0.0, f32_at));
-            dense_rows::<Int8, L>(values, inp, layer.bias, scale, x, y)
+            dense_rows::<i8, L>(values, inp, layer.bias, Some(scales), x, y)
         }
     }
 }

@@ -10,10 +10,9 @@
 use super::blocked::Lanes;
 use super::LANES;
 use safe_arch::{
-    add_m128, cast_to_m128_from_m128i, cmp_lt_mask_i16_m128i, cmp_lt_mask_i8_m128i,
-    convert_to_m128_from_i32_m128i, load_unaligned_m128, load_unaligned_m128i, m128, mul_m128,
-    set_i64_m128i_s, unpack_high_i16_m128i, unpack_low_i16_m128i, unpack_low_i8_m128i, zeroed_m128,
-    zeroed_m128i,
+    add_m128, cmp_lt_mask_i16_m128i, cmp_lt_mask_i8_m128i, convert_to_m128_from_i32_m128i,
+    load_unaligned_m128, m128, mul_m128, set_i64_m128i_s, unpack_high_i16_m128i,
+    unpack_low_i16_m128i, unpack_low_i8_m128i, zeroed_m128, zeroed_m128i,
 };
 
 /// Eight f32 lanes: lanes 0–3 in the first register, 4–7 in the second.
@@ -38,30 +37,15 @@ impl Lanes for Sse2Lanes {
     }
 
     #[inline(always)]
-    fn from_le_f32_bytes(c: &[u8]) -> Self {
-        // x86 is little-endian: the bytes are the floats' bit patterns as they stand
-        match c.split_first_chunk::<16>() {
-            Some((lo, rest)) => match <&[u8; 16]>::try_from(rest) {
-                Ok(hi) => Self(
-                    cast_to_m128_from_m128i(load_unaligned_m128i(lo)),
-                    cast_to_m128_from_m128i(load_unaligned_m128i(hi)),
-                ),
-                Err(_) => Self::zero(),
-            },
-            None => Self::zero(),
-        }
-    }
-
-    #[inline(always)]
-    fn from_i8_bytes(c: &[u8]) -> Self {
-        let Ok(bytes) = <[u8; LANES]>::try_from(c) else {
+    fn from_i8s(q: &[i8]) -> Self {
+        let Ok(bytes) = <[i8; LANES]>::try_from(q) else {
             return Self::zero();
         };
         // sign-extend 8 × i8 to 8 × i32 with SSE2 only: interleave each value with its sign
         // mask, to 16 and then to 32 bits. (The shorter `unpack(v, v)` + arithmetic shift
         // lets the compiler leave the discarded half undefined, and the register it then
         // picks chains every row's conversion to the previous row's product: 3× slower.)
-        let v = set_i64_m128i_s(i64::from_le_bytes(bytes));
+        let v = set_i64_m128i_s(i64::from_le_bytes(bytes.map(|b| b as u8)));
         let w16 = unpack_low_i8_m128i(v, cmp_lt_mask_i8_m128i(v, zeroed_m128i()));
         let s16 = cmp_lt_mask_i16_m128i(w16, zeroed_m128i());
         let lo = unpack_low_i16_m128i(w16, s16);

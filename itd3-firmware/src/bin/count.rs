@@ -10,8 +10,8 @@ use cortex_m_semihosting::{debug, hprintln};
 use itd3_embedded::itd3_core::{Arch, ModelSpec, ObsSpec, Preset};
 use itd3_embedded::{scratch_floats, Policy};
 
-static INT8: &[u8] = include_bytes!("../../../weights/itd3-compact-int8.itd3");
-static F32: &[u8] = include_bytes!("../../../weights/itd3-compact-f32.itd3");
+static INT8: &[u8] = itd3_embedded::include_weights!("../../../weights/itd3-compact-int8.itd3");
+static F32: &[u8] = itd3_embedded::include_weights!("../../../weights/itd3-compact-f32.itd3");
 
 const OBS: ObsSpec = ObsSpec::DEFAULT;
 const MODEL: ModelSpec = ModelSpec::new(Arch::Itd3, Preset::Compact, OBS.obs_dim());

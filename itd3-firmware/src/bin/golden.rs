@@ -11,7 +11,7 @@ use itd3_embedded::itd3_core::{Arch, ModelSpec, ObsSpec, Preset};
 use itd3_embedded::{scratch_floats, Policy};
 
 /// The weight file, read in place from flash.
-static WEIGHTS: &[u8] = include_bytes!("../../../weights/itd3-compact-int8.itd3");
+static WEIGHTS: &[u8] = itd3_embedded::include_weights!("../../../weights/itd3-compact-int8.itd3");
 /// Its golden vectors: `b"GOLD"`, count, obs width, action width, then (obs, action) pairs.
 static GOLDEN: &[u8] = include_bytes!("../../../weights/itd3-compact-int8.golden");
 

@@ -1,0 +1,39 @@
+//! Embedding a weight file in flash at the alignment the loader requires.
+
+/// A value placed at a 4-byte aligned address. The loader views f32 tensors in place, so a
+/// weight file must start on a 4-byte boundary; `include_bytes!` alone guarantees only 1.
+#[repr(C, align(4))]
+pub struct Aligned<T: ?Sized>(pub T);
+
+/// Embeds a weight file in the binary, 4-byte aligned, as a `&'static [u8]` for
+/// [`Policy::new`](crate::Policy::new). The path is relative to the file that invokes the
+/// macro, as for `include_bytes!`.
+///
+/// ```
+/// static WEIGHTS: &[u8] = itd3_embedded::include_weights!("../../weights/itd3-compact-int8.itd3");
+///
+/// let policy = itd3_embedded::Policy::<'static, 1024>::new(WEIGHTS);
+/// assert!(policy.is_ok());
+/// ```
+#[macro_export]
+macro_rules! include_weights {
+    ($path:literal) => {{
+        static FILE: &$crate::Aligned<[u8]> = &$crate::Aligned(*include_bytes!($path));
+        &FILE.0
+    }};
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Aligned;
+
+    #[test]
+    fn aligned_bytes_start_on_a_4_byte_boundary() {
+        static A: &Aligned<[u8]> = &Aligned([1, 2, 3, 4, 5]);
+        static B: &Aligned<[u8]> = &Aligned([9; 3]);
+        for bytes in [&A.0, &B.0] {
+            assert_eq!(bytes.as_ptr() as usize % 4, 0);
+        }
+        assert_eq!(&A.0, &[1, 2, 3, 4, 5]);
+    }
+}
