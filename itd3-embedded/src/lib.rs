@@ -56,8 +56,8 @@
 //! four rows at a time (SSE2 in every build, AVX2 when the build enables it, e.g.
 //! `RUSTFLAGS="-C target-cpu=native"`); [`KERNEL`] names the one this build runs. Batch 1,
 //! one thread, on the 2-core AMD EPYC development machine (`cargo bench -p itd3-embedded
-//! --bench act`, medians): ITD3 paper 34.4 µs f32 / 54.7 µs int8 with SSE2, 22.7 / 22.4 µs
-//! with AVX2; ITD3 compact 2.89 / 5.12 µs with SSE2, 2.00 / 2.62 µs with AVX2. Reading the
+//! --bench act`, medians): ITD3 paper 33.8 µs f32 / 55.5 µs int8 with SSE2, 22.3 / 22.5 µs
+//! with AVX2; ITD3 compact 3.03 / 5.12 µs with SSE2, 2.21 / 2.75 µs with AVX2. Reading the
 //! paper f32 file once, with no arithmetic, already takes 16.1 µs there (1.38 MB streams from
 //! L3 on every call).
 #![cfg_attr(not(test), no_std)]
