@@ -1,6 +1,7 @@
 //! Feeds arbitrary bytes to the weight-file decoder and the runtime's loader, both as a raw
 //! file and as a payload framed with a correct header and CRC (so the fuzzer reaches the
-//! postcard and validation layers instead of stopping at the checksum). Any panic is a bug.
+//! postcard and validation layers instead of stopping at the checksum), and to the format-1
+//! upgrader, whose output must then load. Any panic is a bug.
 #![no_main]
 
 use itd3_core::weights::{crc32, FORMAT_VERSION, MAGIC};
@@ -9,6 +10,9 @@ use itd3_embedded::Policy;
 use libfuzzer_sys::fuzz_target;
 
 fn exercise(bytes: &[u8]) {
+    if let Ok(upgraded) = itd3_core::weights::upgrade(bytes) {
+        assert!(WeightFile::decode(&upgraded).is_ok());
+    }
     if let Ok(file) = WeightFile::decode(bytes) {
         for i in 0..file.header.model.layer_count() {
             assert!(file.layer(i).is_some());
@@ -25,6 +29,10 @@ fuzz_target!(|data: &[u8]| {
     let mut framed = Vec::with_capacity(data.len() + 14);
     framed.extend_from_slice(&MAGIC);
     framed.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    // every other fuzz input is framed as format 1, for the upgrader
+    if data.first().is_some_and(|b| b & 1 == 1) {
+        framed[4..6].copy_from_slice(&1u16.to_le_bytes());
+    }
     framed.extend_from_slice(&(data.len() as u32).to_le_bytes());
     framed.extend_from_slice(&crc32(data).to_le_bytes());
     framed.extend_from_slice(data);
