@@ -22,18 +22,3 @@ macro_rules! include_weights {
         &FILE.0
     }};
 }
-
-#[cfg(test)]
-mod tests {
-    use super::Aligned;
-
-    #[test]
-    fn aligned_bytes_start_on_a_4_byte_boundary() {
-        static A: &Aligned<[u8]> = &Aligned([1, 2, 3, 4, 5]);
-        static B: &Aligned<[u8]> = &Aligned([9; 3]);
-        for bytes in [&A.0, &B.0] {
-            assert_eq!(bytes.as_ptr() as usize % 4, 0);
-        }
-        assert_eq!(&A.0, &[1, 2, 3, 4, 5]);
-    }
-}

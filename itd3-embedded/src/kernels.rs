@@ -55,6 +55,29 @@ impl Weight for i8 {
     }
 }
 
+/// `(whole LANES-chunks, tail)` of a row or input, for a dot product over `n` elements of
+/// whole chunks (`n` a multiple of [`LANES`], at most the shorter length). Splitting first
+/// lets the chunk loop run on a single counter.
+#[inline(always)]
+fn split_chunks<T>(s: &[T], n: usize) -> (&[T], &[T]) {
+    s.split_at(n.min(s.len()))
+}
+
+/// The end of every dot product: the lanes in order, then the leftover products of `w` and
+/// `x` in order.
+#[inline(always)]
+fn finish<W: Weight>(acc: [f32; LANES], w: &[W], x: &[f32]) -> f32 {
+    let mut s = 0.0;
+    for a in acc {
+        s += a;
+    }
+    let mut tail = 0.0;
+    for (&w, xv) in w.iter().zip(x) {
+        tail += w.value() * xv;
+    }
+    s + tail
+}
+
 /// `y = W x + b` for a validated layer; `x` holds `inp` floats and `y` `out` floats.
 pub fn dense(layer: &DenseLayer<'_>, x: &[f32], y: &mut [f32]) {
     #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]

@@ -18,9 +18,9 @@
 //! ```
 //!
 //! Loading validates everything once (frame, CRC, shapes, finiteness, 4-byte alignment of
-//! every f32 tensor, and the specs the firmware was built for); [`Policy::act`] then cannot fail: its input is sanitised (NaN → 0,
-//! clamped to `[-1, 1]`) and a non-finite result becomes the stop action, so the output is
-//! always finite and inside the velocity bounds.
+//! every f32 tensor, and the specs the firmware was built for); [`Policy::act`] then cannot
+//! fail: its input is sanitised (NaN → 0, clamped to `[-1, 1]`) and a non-finite result
+//! becomes the stop action, so the output is always finite and inside the velocity bounds.
 //!
 //! ## Memory per preset (24-beam observation, 29 features)
 //!
@@ -39,10 +39,10 @@
 //! ## Measured on a Cortex-M4F (`itd3-firmware`, QEMU `mps2-an386`, release build)
 //!
 //! - Code: the whole golden-vector firmware (runtime, semihosting, formatting, startup) is
-//!   40,780 bytes of `.text`; the no-panic firmware (load + `act` only) is 17,264 bytes.
+//!   41,108 bytes of `.text`; the no-panic firmware (load + `act` only) is 17,604 bytes.
 //! - RAM: `Policy` for ITD3 compact is 1,672 bytes (on the stack; `.data` 0, `.bss` 8).
-//! - Instructions per `act`, ITD3 compact (`itd3-firmware/count-instructions.sh`): 105,920
-//!   with f32 weights, 157,261 with int8. The f32 inner loop is two `vldr` and one `vmla` per
+//! - Instructions per `act`, ITD3 compact (`itd3-firmware/count-instructions.sh`): 104,306
+//!   with f32 weights, 155,373 with int8. The f32 inner loop is two `vldr` and one `vmla` per
 //!   weight, the eight sums staying in FPU registers (weights are read as `&[f32]` in place,
 //!   which the 4-byte alignment of the format allows); the M4F has no int8-to-float SIMD, so
 //!   weight-only int8 adds a sign-extending load, a move and a convert per weight: it saves

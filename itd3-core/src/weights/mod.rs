@@ -175,13 +175,6 @@ fn f32_view(bytes: &[u8]) -> Option<&[f32]> {
     bytemuck::try_cast_slice(bytes).ok()
 }
 
-/// Reads little-endian f32 values from a byte slice (a trailing partial element is ignored).
-pub fn f32_values(bytes: &[u8]) -> impl Iterator<Item = f32> + '_ {
-    bytes
-        .chunks_exact(4)
-        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-}
-
 /// Checks magic, length and CRC; returns the format version and the payload.
 fn unframe(bytes: &[u8]) -> Result<(u16, &[u8]), WeightError> {
     let Some((frame, rest)) = bytes.split_first_chunk::<FRAME_LEN>() else {
@@ -287,10 +280,10 @@ impl<'a> WeightFile<'a> {
                 return Err(WeightError::TensorLength { index });
             }
             if dtype == DType::F32 {
-                if f32_view(t.data.0).is_none() {
+                let Some(values) = f32_view(t.data.0) else {
                     return Err(WeightError::Misaligned { index });
-                }
-                for v in f32_values(t.data.0) {
+                };
+                for &v in values {
                     if !v.is_finite() {
                         return Err(WeightError::NonFinite { index });
                     }

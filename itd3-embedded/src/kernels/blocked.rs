@@ -2,7 +2,7 @@
 //! input is loaded once for four rows and eight independent sums hide the adder's latency.
 //! Each row sums in exactly the reference order of [`super::scalar`].
 
-use super::{Weight, LANES};
+use super::{finish, split_chunks, Weight, LANES};
 use itd3_core::weights::{DenseLayer, LayerWeights};
 
 /// Rows computed together, sharing each load of the input.
@@ -42,32 +42,11 @@ impl LoadLanes for i8 {
     }
 }
 
-/// The lanes in order, then the leftover products of `w` and `x` in order.
-#[inline(always)]
-fn finish<W: Weight>(acc: [f32; LANES], w: &[W], x: &[f32]) -> f32 {
-    let mut s = 0.0;
-    for a in acc {
-        s += a;
-    }
-    let mut tail = 0.0;
-    for (&w, xv) in w.iter().zip(x) {
-        tail += w.value() * xv;
-    }
-    s + tail
-}
-
-/// `s` split after its whole `LANES`-chunks up to `n` elements (`n` a multiple of `LANES`).
-#[inline(always)]
-fn split<T>(s: &[T], n: usize) -> (&[T], &[T]) {
-    s.split_at_checked(n).unwrap_or((&[], s))
-}
-
 /// The dot product of one row with `x`, in the fixed order.
 #[inline(always)]
 fn dot1<W: LoadLanes, L: Lanes>(r0: &[W], x: &[f32]) -> f32 {
-    // whole chunks and the tails split off first: the chunk loop then has a single counter
     let n = r0.len().min(x.len()) / LANES * LANES;
-    let ((w0, t0), (xh, xt)) = (split(r0, n), split(x, n));
+    let ((w0, t0), (xh, xt)) = (split_chunks(r0, n), split_chunks(x, n));
     let mut a0 = L::zero();
     for (w, xv) in w0.chunks_exact(LANES).zip(xh.chunks_exact(LANES)) {
         a0 = a0.add_product(W::lanes(w), L::from_f32s(xv));
@@ -83,9 +62,13 @@ fn dot4<W: LoadLanes, L: Lanes>([r0, r1, r2, r3]: [&[W]; ROWS], x: &[f32]) -> [f
         .fold(usize::MAX, usize::min)
         / LANES
         * LANES;
-    let ((w0, t0), (w1, t1), (w2, t2), (w3, t3)) =
-        (split(r0, n), split(r1, n), split(r2, n), split(r3, n));
-    let (xh, xt) = split(x, n);
+    let ((w0, t0), (w1, t1), (w2, t2), (w3, t3)) = (
+        split_chunks(r0, n),
+        split_chunks(r1, n),
+        split_chunks(r2, n),
+        split_chunks(r3, n),
+    );
+    let (xh, xt) = split_chunks(x, n);
     let (mut a0, mut a1, mut a2, mut a3) = (L::zero(), L::zero(), L::zero(), L::zero());
     let rows = w0
         .chunks_exact(LANES)

@@ -2,32 +2,21 @@
 //! kernel on targets without SIMD lanes (the Cortex-M4F among them, where the compiler keeps
 //! the eight sums in FPU registers) and the one the SIMD kernels are tested against.
 
-use super::{Weight, LANES};
+use super::{finish, split_chunks, Weight, LANES};
 use itd3_core::weights::{DenseLayer, LayerWeights};
 
 /// `Σ w[i] · x[i]` for one row, in the fixed order.
 #[inline(always)]
 fn dot<W: Weight>(row: &[W], x: &[f32]) -> f32 {
-    // whole chunks and the tail split off first: the chunk loop then has a single counter
     let n = row.len().min(x.len()) / LANES * LANES;
-    let (Some((wh, wt)), Some((xh, xt))) = (row.split_at_checked(n), x.split_at_checked(n)) else {
-        return 0.0;
-    };
+    let ((wh, wt), (xh, xt)) = (split_chunks(row, n), split_chunks(x, n));
     let mut acc = [0.0f32; LANES];
     for (w8, x8) in wh.chunks_exact(LANES).zip(xh.chunks_exact(LANES)) {
         for ((a, &w), xv) in acc.iter_mut().zip(w8).zip(x8) {
             *a += w.value() * xv;
         }
     }
-    let mut tail = 0.0;
-    for (&w, xv) in wt.iter().zip(xt) {
-        tail += w.value() * xv;
-    }
-    let mut s = 0.0;
-    for a in acc {
-        s += a;
-    }
-    s + tail
+    finish(acc, wt, xt)
 }
 
 /// `y = W x + b` for a validated layer; `x` holds `inp` floats and `y` `out` floats.
