@@ -9,7 +9,8 @@
 //! - [`action`]: scaling of the policy's `[-1, 1]^2` output to wheel-level velocities;
 //! - [`geometry`]: 2D poses on nalgebra's fixed-size types;
 //! - [`math`]: the scalar reference maths (ReLU, tanh, AvgL1Norm, int8 quantisation);
-//! - [`weights`]: the postcard weight-file format, decoded in place without allocation.
+//! - [`weights`]: the postcard weight-file format, decoded in place without allocation;
+//! - [`wire`]: the framed host ↔ controller protocol of hardware-in-the-loop runs.
 //!
 //! The crate is `no_std` and allocation-free by default; the `alloc` feature adds the weight-file
 //! encoder used by the trainer.
@@ -32,6 +33,7 @@ pub mod math;
 pub mod obs;
 pub mod spec;
 pub mod weights;
+pub mod wire;
 
 pub use action::{ActionBounds, Velocity};
 pub use geometry::Pose2;

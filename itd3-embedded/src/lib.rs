@@ -68,6 +68,7 @@ mod embed;
 mod error;
 mod kernels;
 mod policy;
+pub mod serve;
 
 pub use embed::Aligned;
 pub use error::Error;
