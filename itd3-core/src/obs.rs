@@ -163,10 +163,17 @@ impl ObsSpec {
             if !bearing.is_finite() {
                 continue;
             }
-            let bin = (libm::roundf(bearing * per_bin) as i64).rem_euclid(self.beams as i64);
-            let slot = &mut out[bin as usize];
-            if r < *slot {
-                *slot = r;
+            // `out.len() == beams >= 1` here; the checked forms keep this free of panic paths
+            // (the firmware's link-time proof covers this function).
+            let Some(bin) =
+                (libm::roundf(bearing * per_bin) as i64).checked_rem_euclid(out.len() as i64)
+            else {
+                continue;
+            };
+            if let Some(slot) = out.get_mut(bin as usize) {
+                if r < *slot {
+                    *slot = r;
+                }
             }
         }
         let inv = 1.0 / self.max_range;
@@ -207,11 +214,20 @@ impl ObsSpec {
                 found: out.len(),
             });
         }
-        let (lidar, rest) = out.split_at_mut(self.beams);
+        let length_error = ObsError::OutputLength {
+            expected: self.obs_dim(),
+            found: out.len(),
+        };
+        let Some((lidar, rest)) = out.split_at_mut_checked(self.beams) else {
+            return Err(length_error);
+        };
         self.bin_scan(scan, lidar)?;
-        rest[..3].copy_from_slice(&self.goal_features(goal_in_robot));
-        rest[3] = clamp_unit(prev_action[0]);
-        rest[4] = clamp_unit(prev_action[1]);
+        let [dist, cos, sin, lin, ang] = rest else {
+            return Err(length_error);
+        };
+        [*dist, *cos, *sin] = self.goal_features(goal_in_robot);
+        *lin = clamp_unit(prev_action[0]);
+        *ang = clamp_unit(prev_action[1]);
         Ok(())
     }
 

@@ -7,7 +7,9 @@ pub struct Aligned<T: ?Sized>(pub T);
 
 /// Embeds a weight file in the binary, 4-byte aligned, as a `&'static [u8]` for
 /// [`Policy::new`](crate::Policy::new). The path is relative to the file that invokes the
-/// macro, as for `include_bytes!`.
+/// macro, as for `include_bytes!`; like `include_bytes!` it also takes a macro that expands
+/// to one, e.g. `concat!(env!("OUT_DIR"), "/weights.itd3")` for a file chosen by a build
+/// script.
 ///
 /// ```
 /// static WEIGHTS: &[u8] = itd3_embedded::include_weights!("../../weights/itd3-compact-int8.itd3");
@@ -17,8 +19,8 @@ pub struct Aligned<T: ?Sized>(pub T);
 /// ```
 #[macro_export]
 macro_rules! include_weights {
-    ($path:literal) => {{
-        static FILE: &$crate::Aligned<[u8]> = &$crate::Aligned(*include_bytes!($path));
+    ($($path:tt)+) => {{
+        static FILE: &$crate::Aligned<[u8]> = &$crate::Aligned(*include_bytes!($($path)+));
         &FILE.0
     }};
 }

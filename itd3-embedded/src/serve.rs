@@ -4,27 +4,23 @@
 //!
 //! ```
 //! use itd3_embedded::itd3_core::{Arch, ModelSpec, ObsSpec, Preset};
-//! use itd3_embedded::itd3_core::wire::MAX_REPLY_FRAME;
 //! use itd3_embedded::serve::{NoCycleCounter, Server};
 //! use itd3_embedded::scratch_floats;
 //!
 //! const MODEL: ModelSpec = ModelSpec::new(Arch::Itd3, Preset::Compact, ObsSpec::DEFAULT.obs_dim());
-//! fn serve(weights: &'static [u8], mut rx: impl FnMut() -> u8, mut tx: impl FnMut(&[u8])) -> ! {
+//! /// A UART's blocking byte read and write, and the weight file in flash.
+//! fn serve(weights: &'static [u8], rx: impl FnMut() -> u8, tx: impl FnMut(&[u8])) -> ! {
 //!     let mut server = Server::<{ scratch_floats(&MODEL) }>::new(weights);
-//!     let mut reply = [0u8; MAX_REPLY_FRAME];
-//!     loop {
-//!         let n = server.push(rx(), &mut NoCycleCounter, &mut reply);
-//!         tx(reply.get(..n).unwrap_or(&[]));
-//!     }
+//!     server.serve_forever(&mut NoCycleCounter, rx, tx)
 //! }
 //! ```
 
+use itd3_core::geometry::RobotFrameVector;
 use itd3_core::weights::crc32;
 use itd3_core::wire::{
     encode_frame, BoardInfo, ErrorCode, FrameError, FrameReader, Message, MAX_FRAME,
     MAX_REPLY_FRAME, MAX_REPLY_PAYLOAD, MAX_SCAN_BEAMS, PROTOCOL_VERSION,
 };
-use itd3_core::geometry::RobotFrameVector;
 use itd3_core::{LidarScan, WeightFile};
 
 use crate::{Error, Policy};
@@ -41,6 +37,35 @@ pub struct NoCycleCounter;
 impl CycleCounter for NoCycleCounter {
     fn now(&mut self) -> Option<u32> {
         None
+    }
+}
+
+/// The Cortex-M DWT cycle counter (`CYCCNT`), where the core has one.
+#[cfg(feature = "cortex-m")]
+pub struct DwtCycleCounter {
+    running: bool,
+}
+
+#[cfg(feature = "cortex-m")]
+impl DwtCycleCounter {
+    /// Starts the counter; if it does not count (a core without one, or an emulator that
+    /// does not model it), [`CycleCounter::now`] returns `None`.
+    pub fn start(dcb: &mut cortex_m::peripheral::DCB, dwt: &mut cortex_m::peripheral::DWT) -> Self {
+        dcb.enable_trace();
+        let running = cortex_m::peripheral::DWT::has_cycle_counter() && {
+            dwt.enable_cycle_counter();
+            let a = cortex_m::peripheral::DWT::cycle_count();
+            cortex_m::asm::delay(100);
+            cortex_m::peripheral::DWT::cycle_count() != a
+        };
+        Self { running }
+    }
+}
+
+#[cfg(feature = "cortex-m")]
+impl CycleCounter for DwtCycleCounter {
+    fn now(&mut self) -> Option<u32> {
+        self.running.then(cortex_m::peripheral::DWT::cycle_count)
     }
 }
 
@@ -119,6 +144,22 @@ impl<'a, const N: usize> Server<'a, N> {
         // Every reply fits MAX_REPLY_FRAME (tested); were one not to, nothing is sent and the
         // host times out.
         encode_frame(seq, &answer, &mut self.scratch, reply).unwrap_or(0)
+    }
+
+    /// Serves forever: `receive` blocks until a byte arrives, `transmit` sends bytes.
+    pub fn serve_forever<C: CycleCounter>(
+        &mut self,
+        clock: &mut C,
+        mut receive: impl FnMut() -> u8,
+        mut transmit: impl FnMut(&[u8]),
+    ) -> ! {
+        let mut reply = [0u8; MAX_REPLY_FRAME];
+        loop {
+            let n = self.push(receive(), clock, &mut reply);
+            if let Some(frame) = reply.get(..n) {
+                transmit(frame);
+            }
+        }
     }
 
     /// The answer to one well-formed request.

@@ -1,5 +1,7 @@
 //! Evaluation of a deterministic policy on held-out episodes (SPEC §3).
 
+use std::convert::Infallible;
+
 use serde::{Deserialize, Serialize};
 
 use crate::agent::Policy;
@@ -41,8 +43,28 @@ pub fn evaluate<E: Env>(
     env: &mut E,
     episodes: usize,
     set: EpisodeSet,
-    mut on_step: impl FnMut(usize, &E, Outcome),
+    on_step: impl FnMut(usize, &E, Outcome),
 ) -> EvalReport {
+    let decide = |_: &E, obs: &[f32], action: &mut [f32]| {
+        policy.act(obs, action);
+        Ok::<(), Infallible>(())
+    };
+    match try_evaluate(env, episodes, set, decide, on_step) {
+        Ok(report) => report,
+        Err(never) => match never {},
+    }
+}
+
+/// [`evaluate`] with a decision that may fail (a board in the loop that stops answering):
+/// `decide(env, obs, action)` writes the action for the observation, or stops the evaluation
+/// with its error.
+pub fn try_evaluate<E: Env, Err>(
+    env: &mut E,
+    episodes: usize,
+    set: EpisodeSet,
+    mut decide: impl FnMut(&E, &[f32], &mut [f32]) -> Result<(), Err>,
+    mut on_step: impl FnMut(usize, &E, Outcome),
+) -> Result<EvalReport, Err> {
     let mut obs = vec![0.0; env.obs_dim()];
     let mut action = vec![0.0; env.act_dim()];
     let (mut goals, mut collisions, mut timeouts) = (0usize, 0usize, 0usize);
@@ -52,7 +74,7 @@ pub fn evaluate<E: Env>(
         on_step(k, env, Outcome::Running);
         let mut steps = 0usize;
         loop {
-            policy.act(&obs, &mut action);
+            decide(env, &obs, &mut action)?;
             let step = env.step(&action, &mut obs);
             steps += 1;
             total_return += step.reward as f64;
@@ -70,7 +92,7 @@ pub fn evaluate<E: Env>(
         }
     }
     let n = episodes.max(1) as f64;
-    EvalReport {
+    Ok(EvalReport {
         episodes,
         success_rate: goals as f64 / n,
         collision_rate: collisions as f64 / n,
@@ -78,7 +100,7 @@ pub fn evaluate<E: Env>(
         collision_or_timeout_rate: (collisions + timeouts) as f64 / n,
         mean_steps_to_goal: (goals > 0).then(|| goal_steps as f64 / goals as f64),
         mean_return: total_return / n,
-    }
+    })
 }
 
 #[cfg(test)]

@@ -5,6 +5,8 @@
 
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
 
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -12,6 +14,7 @@ use itd3_core::Encoding;
 use itd3_train::compare::{replace_section, results_section, results_table, RunSummary};
 use itd3_train::eval::{evaluate, EvalReport};
 use itd3_train::export::weight_file;
+use itd3_train::hil::{self, qemu::Qemu, Board, Input, Spread};
 use itd3_train::plot::{draw_curves, draw_run, Curve};
 use itd3_train::render::{draw_episodes, EpisodeTrace};
 use itd3_train::run::{
@@ -60,6 +63,50 @@ enum Command {
     /// Rewrite weight files of an older format version in the current one, in place
     /// (atomically; every value unchanged).
     Upgrade(UpgradeArgs),
+    /// Hardware in the loop: drive held-out episodes with every action from the `hil` firmware,
+    /// under QEMU (`--qemu`) or on a real board (`--port`); reports what `eval` does, plus
+    /// per-step round trips, and fails if any action differs from the host runtime's.
+    Hil(HilArgs),
+}
+
+#[derive(Args)]
+#[command(group(clap::ArgGroup::new("board").required(true).args(["qemu", "port"])))]
+struct HilArgs {
+    /// Run the firmware on QEMU's emulated Cortex-M4F (mps2-an386).
+    #[arg(long)]
+    qemu: bool,
+    /// Serial port of a real board running the hil firmware (e.g. /dev/ttyACM0).
+    #[arg(long)]
+    port: Option<String>,
+    /// Baud rate of --port.
+    #[arg(long, default_value_t = 115_200, value_parser = clap::value_parser!(u32).range(1..))]
+    baud: u32,
+    /// Firmware for --qemu; the one `cd itd3-firmware && cargo build --release --bin hil`
+    /// builds if omitted.
+    #[arg(long)]
+    firmware: Option<PathBuf>,
+    /// The weight file the board must carry (it is refused otherwise); also the host's
+    /// reference for the bit-for-bit check.
+    #[arg(long, default_value = "weights/itd3-compact-f32.itd3")]
+    weights: PathBuf,
+    /// World file; the built-in world if omitted.
+    #[arg(long)]
+    world: Option<PathBuf>,
+    /// Held-out episodes.
+    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..))]
+    episodes: u64,
+    /// Evaluation seed (selects the held-out episodes, as for `eval`).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// What the board gets each step: the raw scan (it bins it itself) or the observation.
+    #[arg(long, value_enum, default_value = "scan")]
+    input: Input,
+    /// Milliseconds to wait for each reply before giving up on the board.
+    #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..))]
+    timeout_ms: u64,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -268,6 +315,7 @@ fn main() -> ExitCode {
         Some(Command::Compare(a)) => compare(a),
         Some(Command::Ship(a)) => ship(a),
         Some(Command::Upgrade(a)) => upgrade(a),
+        Some(Command::Hil(a)) => hil(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -546,14 +594,10 @@ fn eval(args: EvalArgs) -> Result<(), RunError> {
     })?;
     let r = evaluate_file(&bytes, &world, args.episodes, args.seed)?;
     if args.json {
-        let j = EvalJson {
-            success_rate: r.success_rate,
-            collision_rate: r.collision_rate,
-            timeout_rate: r.timeout_rate,
-            mean_steps_to_goal: r.mean_steps_to_goal,
-            episodes: r.episodes,
-        };
-        out!("{}", serde_json::to_string(&j).unwrap_or_default());
+        out!(
+            "{}",
+            serde_json::to_string(&eval_json(&r)).unwrap_or_default()
+        );
     } else {
         out!(
             "{} held-out episodes on `{}`: success {}, collision {}, timeout {} (collision + timeout {}), mean steps to goal {}",
@@ -565,6 +609,119 @@ fn eval(args: EvalArgs) -> Result<(), RunError> {
             percent(r.collision_or_timeout_rate),
             steps_str(r.mean_steps_to_goal)
         );
+    }
+    Ok(())
+}
+
+/// The JSON `hil --json` prints: `eval`'s, plus the board and its timings.
+#[derive(Serialize)]
+struct HilJson {
+    #[serde(flatten)]
+    eval: EvalJson,
+    hil: HilFigures,
+}
+
+#[derive(Serialize)]
+struct HilFigures {
+    board: &'static str,
+    input: Input,
+    steps: usize,
+    /// Steps whose action differed from the host runtime's in any bit.
+    action_mismatches: usize,
+    round_trip_us: Option<Spread>,
+    act_cycles: Option<Spread>,
+}
+
+fn eval_json(r: &EvalReport) -> EvalJson {
+    EvalJson {
+        success_rate: r.success_rate,
+        collision_rate: r.collision_rate,
+        timeout_rate: r.timeout_rate,
+        mean_steps_to_goal: r.mean_steps_to_goal,
+        episodes: r.episodes,
+    }
+}
+
+/// Set by Ctrl-C during `hil`: the run stops at the next wait and QEMU is stopped.
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+fn hil(args: HilArgs) -> Result<(), RunError> {
+    let world = load_world(&args.world)?;
+    let weights = std::fs::read(&args.weights).map_err(|source| RunError::Io {
+        what: "cannot read weight file",
+        path: args.weights.display().to_string(),
+        source,
+    })?;
+    let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::Relaxed));
+    let timeout = Duration::from_millis(args.timeout_ms);
+    let episodes = args.episodes as usize;
+    let (report, board) = if let Some(port) = &args.port {
+        let link = hil::open_serial(port, args.baud)?;
+        let mut board = Board::connect(link, timeout, Some(&INTERRUPTED))?;
+        let r = hil::run_episodes(
+            &mut board, &weights, &world, episodes, args.seed, args.input,
+        )?;
+        (r, "serial")
+    } else {
+        let firmware = args
+            .firmware
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(hil::qemu::DEFAULT_FIRMWARE));
+        let (_qemu, link) = Qemu::start(&firmware)?;
+        let mut board = Board::connect(link, timeout, Some(&INTERRUPTED))?;
+        let r = hil::run_episodes(
+            &mut board, &weights, &world, episodes, args.seed, args.input,
+        )?;
+        (r, "qemu mps2-an386 (Cortex-M4F)")
+    };
+    let r = &report.eval;
+    if args.json {
+        let j = HilJson {
+            eval: eval_json(r),
+            hil: HilFigures {
+                board,
+                input: args.input,
+                steps: report.steps,
+                action_mismatches: report.mismatches,
+                round_trip_us: report.round_trip_us,
+                act_cycles: report.act_cycles,
+            },
+        };
+        out!("{}", serde_json::to_string(&j).unwrap_or_default());
+    } else {
+        out!(
+            "{} held-out episodes on `{}`, every action from the board ({board}): success {}, collision {}, timeout {} (collision + timeout {}), mean steps to goal {}",
+            r.episodes,
+            world.name,
+            percent(r.success_rate),
+            percent(r.collision_rate),
+            percent(r.timeout_rate),
+            percent(r.collision_or_timeout_rate),
+            steps_str(r.mean_steps_to_goal)
+        );
+        if let Some(t) = report.round_trip_us {
+            out!(
+                "round trip per step: median {:.0} µs, p99 {:.0} µs, max {:.0} µs over {} steps",
+                t.median,
+                t.p99,
+                t.max,
+                report.steps
+            );
+        }
+        if let Some(c) = report.act_cycles {
+            out!("cycles per act: median {:.0}, max {:.0}", c.median, c.max);
+        }
+        out!(
+            "actions bit-identical to the host runtime: {} of {} steps",
+            report.steps - report.mismatches,
+            report.steps
+        );
+    }
+    if report.mismatches > 0 {
+        return Err(RunError::Run(format!(
+            "{} of {} board actions differ from the host runtime's",
+            report.mismatches, report.steps
+        )));
     }
     Ok(())
 }

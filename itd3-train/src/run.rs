@@ -154,6 +154,9 @@ pub enum RunError {
     /// configuration, a thread pool that cannot start, a plot that cannot be drawn).
     #[error("{0}")]
     Run(String),
+    /// A hardware-in-the-loop run failed.
+    #[error(transparent)]
+    Hil(#[from] crate::hil::HilError),
     /// The run directory exists already.
     #[error("run directory {0} already exists; pass --resume {0} to continue it, or choose another --out")]
     Exists(String),

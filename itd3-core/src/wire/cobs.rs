@@ -127,8 +127,16 @@ mod tests {
     fn short_destination_and_invalid_frames_are_refused() {
         let mut tiny = [0u8; 3];
         assert_eq!(encode(&[1, 2, 3], &mut tiny), None);
-        assert_eq!(decode_in_place(&mut [0x05, 0x01]), None, "block past the end");
-        assert_eq!(decode_in_place(&mut [0x02, 0x00]), None, "zero inside a frame");
+        assert_eq!(
+            decode_in_place(&mut [0x05, 0x01]),
+            None,
+            "block past the end"
+        );
+        assert_eq!(
+            decode_in_place(&mut [0x02, 0x00]),
+            None,
+            "zero inside a frame"
+        );
         assert_eq!(decode_in_place(&mut [0x00]), None, "zero code byte");
     }
 

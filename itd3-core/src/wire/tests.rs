@@ -75,7 +75,10 @@ fn every_message_round_trips_and_fits_its_bound() {
         let (s, back) = got[0].clone().unwrap();
         assert_eq!(s, seq);
         assert_eq!(frame(s, &back), bytes);
-        if matches!(msg, Message::Board(_) | Message::Action { .. } | Message::Error { .. }) {
+        if matches!(
+            msg,
+            Message::Board(_) | Message::Action { .. } | Message::Error { .. }
+        ) {
             assert!(bytes.len() <= MAX_REPLY_FRAME, "{msg:?}: {}", bytes.len());
         }
     }
@@ -198,7 +201,10 @@ fn valid_crc_around_junk_is_malformed_with_its_sequence_number() {
     assert_eq!(&long[2..4], &[0x80, 0x08]);
     long[2] = 0x81;
     long.splice(4..4, [0u8; 4]);
-    assert_eq!(read_all(&framed(&long))[0].as_ref().unwrap_err().code, ErrorCode::Malformed);
+    assert_eq!(
+        read_all(&framed(&long))[0].as_ref().unwrap_err().code,
+        ErrorCode::Malformed
+    );
 }
 
 #[test]

@@ -130,8 +130,7 @@ fn observations_and_scans_give_the_runtimes_actions_bit_for_bit() {
             angle_min: -core::f32::consts::PI,
             angle_increment: core::f32::consts::TAU / 360.0,
         };
-        let want =
-            reference.act_from_sensors(&scan, RobotFrameVector::new(goal[0], goal[1]), prev);
+        let want = reference.act_from_sensors(&scan, RobotFrameVector::new(goal[0], goal[1]), prev);
         let msg = Message::Scan {
             ranges: ranges.clone(),
             angle_min: scan.angle_min,
@@ -165,7 +164,10 @@ fn requests_out_of_session_or_order_get_error_frames() {
     assert!(matches!(send(&mut s, 11, &o).1, Message::Action { .. }));
     // a hello restarts the session at any number, wrapping included
     send(&mut s, u32::MAX - 1, &hello());
-    assert!(matches!(send(&mut s, u32::MAX, &o).1, Message::Action { .. }));
+    assert!(matches!(
+        send(&mut s, u32::MAX, &o).1,
+        Message::Action { .. }
+    ));
     assert!(matches!(send(&mut s, 0, &o).1, Message::Action { .. }));
 }
 

@@ -135,6 +135,21 @@ impl NavWorld {
         &self.ranges
     }
 
+    /// The latest scan as a LiDAR driver hands it over (raw ranges and their bearings): what a
+    /// robot's controller bins itself (`Policy::act_from_sensors`).
+    pub fn scan(&self) -> LidarScan<'_> {
+        LidarScan {
+            ranges: &self.ranges,
+            angle_min: 0.0,
+            angle_increment: 2.0 * PI / self.obs_spec.beams as f32,
+        }
+    }
+
+    /// The previous normalised action, as the observation carries it.
+    pub fn prev_action(&self) -> [f32; 2] {
+        self.prev_action
+    }
+
     /// Steps taken this episode.
     pub fn steps(&self) -> usize {
         self.steps
@@ -200,13 +215,8 @@ impl NavWorld {
             }
             self.ranges[k] = r;
         }
-        let scan = LidarScan {
-            ranges: &self.ranges,
-            angle_min: 0.0,
-            angle_increment: 2.0 * PI / self.obs_spec.beams as f32,
-        };
         self.obs_spec
-            .observe(&scan, &self.pose, self.goal, self.prev_action, obs)
+            .observe(&self.scan(), &self.pose, self.goal, self.prev_action, obs)
             .expect("observation buffer has obs_dim floats");
     }
 

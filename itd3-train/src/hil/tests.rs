@@ -1,0 +1,154 @@
+//! The host driver against the controller's serving loop (`itd3_embedded::serve`) running in a
+//! thread on a socket pair: the whole protocol, without QEMU.
+
+use std::io::{Read, Write};
+use std::os::unix::net::UnixStream;
+use std::thread::JoinHandle;
+
+use itd3_core::{Arch, ModelSpec, ObsSpec, Preset};
+use itd3_embedded::serve::{NoCycleCounter, Server};
+
+use super::*;
+use crate::run::evaluate_file;
+
+const LARGEST: ModelSpec = ModelSpec::new(Arch::Itd3, Preset::Paper, ObsSpec::DEFAULT.obs_dim());
+
+fn shipped(name: &str) -> Vec<u8> {
+    std::fs::read(format!("{}/../weights/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap()
+}
+
+/// A board serving `weights` on one end of a socket pair until the host hangs up.
+fn board(weights: Vec<u8>) -> (UnixStream, JoinHandle<()>) {
+    let (host, mut device) = UnixStream::pair().unwrap();
+    host.set_read_timeout(Some(POLL)).unwrap();
+    let thread = std::thread::spawn(move || {
+        let weights: &'static [u8] = Box::leak(weights.into_boxed_slice());
+        let mut server = Server::<{ itd3_embedded::scratch_floats(&LARGEST) }>::new(weights);
+        let mut reply = [0u8; itd3_core::wire::MAX_REPLY_FRAME];
+        let mut buf = [0u8; 512];
+        while let Ok(n) = device.read(&mut buf) {
+            if n == 0 {
+                break;
+            }
+            for &b in &buf[..n] {
+                let k = server.push(b, &mut NoCycleCounter, &mut reply);
+                if k > 0 && device.write_all(&reply[..k]).is_err() {
+                    return;
+                }
+            }
+        }
+    });
+    (host, thread)
+}
+
+const TIMEOUT: Duration = Duration::from_secs(5);
+
+#[test]
+fn episodes_driven_by_the_board_match_eval_for_f32_and_int8_and_both_inputs() {
+    let world = WorldConfig::default();
+    for name in ["itd3-compact-f32.itd3", "itd3-compact-int8.itd3"] {
+        let weights = shipped(name);
+        let want = evaluate_file(&weights, &world, 20, 7).unwrap();
+        for input in [Input::Scan, Input::Observation] {
+            let (link, thread) = board(weights.clone());
+            let mut b = Board::connect(link, TIMEOUT, None).unwrap();
+            assert!(!b.info().cycle_counter);
+            let r = run_episodes(&mut b, &weights, &world, 20, 7, input).unwrap();
+            assert_eq!(r.eval, want, "{name} {input:?}");
+            assert_eq!(r.mismatches, 0, "{name} {input:?}");
+            assert!(r.steps > 20 && r.round_trip_us.is_some() && r.act_cycles.is_none());
+            drop(b);
+            thread.join().unwrap();
+        }
+    }
+}
+
+#[test]
+fn a_board_with_other_weights_is_refused_before_driving() {
+    let (link, _thread) = board(shipped("itd3-compact-int8.itd3"));
+    let mut b = Board::connect(link, TIMEOUT, None).unwrap();
+    let other = shipped("itd3-compact-f32.itd3");
+    let e = run_episodes(&mut b, &other, &WorldConfig::default(), 5, 0, Input::Scan);
+    assert!(matches!(e, Err(HilError::Mismatch(_))), "{e:?}");
+}
+
+#[test]
+fn a_board_with_another_observation_spec_is_refused() {
+    let weights = shipped("itd3-compact-f32.itd3");
+    let (link, _thread) = board(weights.clone());
+    let mut b = Board::connect(link, TIMEOUT, None).unwrap();
+    let mut world = WorldConfig::default();
+    world.sensor.max_range *= 2.0;
+    let e = run_episodes(&mut b, &weights, &world, 5, 0, Input::Scan);
+    assert!(matches!(e, Err(HilError::Mismatch(_))), "{e:?}");
+}
+
+#[test]
+fn a_silent_board_times_out() {
+    let (host, _device) = UnixStream::pair().unwrap();
+    host.set_read_timeout(Some(POLL)).unwrap();
+    let start = Instant::now();
+    let e = Board::connect(host, Duration::from_millis(200), None);
+    assert!(matches!(e, Err(HilError::Timeout(_))));
+    assert!(start.elapsed() < Duration::from_secs(2));
+}
+
+#[test]
+fn a_board_that_hangs_up_is_an_error_not_a_hang() {
+    let (host, device) = UnixStream::pair().unwrap();
+    host.set_read_timeout(Some(POLL)).unwrap();
+    drop(device);
+    let e = Board::connect(host, TIMEOUT, None);
+    assert!(matches!(e, Err(HilError::Io(_))), "{:?}", e.err());
+}
+
+#[test]
+fn error_frames_from_the_board_become_refusals() {
+    let (link, _thread) = board(shipped("itd3-compact-f32.itd3"));
+    let mut b = Board::connect(link, TIMEOUT, None).unwrap();
+    let e = b.act_observation(&[0.5; 28]).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            HilError::Refused {
+                code: ErrorCode::WrongLength,
+                detail: 29,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    // the session goes on
+    assert!(b.act_observation(&[0.5; 29]).is_ok());
+}
+
+#[test]
+fn damaged_reply_frames_are_reported() {
+    let (host, mut device) = UnixStream::pair().unwrap();
+    host.set_read_timeout(Some(POLL)).unwrap();
+    // a frame that is no COBS encoding, in answer to the hello
+    device.write_all(&[9, 1, 2, 0]).unwrap();
+    let e = Board::connect(host, TIMEOUT, None);
+    assert!(
+        matches!(e, Err(HilError::Damaged(ErrorCode::BadFraming))),
+        "{:?}",
+        e.err()
+    );
+}
+
+#[test]
+fn ctrl_c_stops_a_wait() {
+    static FLAG: AtomicBool = AtomicBool::new(true);
+    let (host, _device) = UnixStream::pair().unwrap();
+    host.set_read_timeout(Some(POLL)).unwrap();
+    let e = Board::connect(host, TIMEOUT, Some(&FLAG));
+    assert!(matches!(e, Err(HilError::Interrupted)));
+}
+
+#[test]
+fn spreads_use_nearest_ranks() {
+    let mut v: Vec<f64> = (1..=200).rev().map(f64::from).collect();
+    let s = Spread::of(&mut v).unwrap();
+    assert_eq!((s.median, s.p99, s.max), (100.0, 198.0, 200.0));
+    assert_eq!(Spread::of(&mut []), None);
+}
