@@ -54,6 +54,9 @@ pub type ObsFloats = Vec<f32, MAX_OBS_FLOATS>;
 pub type ScanRanges = Vec<f32, MAX_SCAN_BEAMS>;
 
 /// One message; the host sends the first three, the controller the last three.
+// A fixed-size value (4 KB, the scan's returns inline): without an allocator there is nothing
+// to box into, and a controller decodes one message at a time.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Message {
     /// Host → controller: start a session; answered by [`Message::Board`].

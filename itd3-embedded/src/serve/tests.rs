@@ -277,3 +277,18 @@ fn without_a_cycle_counter_replies_carry_none() {
     let action = send_bytes_with(&mut s, &frame(1, &o), &mut NoCycleCounter);
     assert!(matches!(action[0].1, Message::Action { cycles: None, .. }));
 }
+
+#[test]
+fn the_server_fits_the_ram_its_docs_state() {
+    // Server<N> for ITD3 compact: the frame buffer, the reply scratch, the policy.
+    let size = core::mem::size_of::<TestServer>();
+    let policy = core::mem::size_of::<TestPolicy>();
+    assert!(
+        size <= MAX_FRAME + MAX_REPLY_PAYLOAD + policy + 256,
+        "{size}"
+    );
+    println!(
+        "Server: {size} bytes (policy {policy}); Message: {} bytes",
+        core::mem::size_of::<Message>()
+    );
+}

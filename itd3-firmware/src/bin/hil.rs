@@ -11,7 +11,7 @@
 use cortex_m_rt::entry;
 use itd3_embedded::itd3_core::{Arch, ModelSpec, ObsSpec, Preset};
 use itd3_embedded::scratch_floats;
-use itd3_embedded::serve::{DwtCycleCounter, Server};
+use itd3_embedded::serve::{DwtCycleCounter, NoCycleCounter, Server};
 
 static WEIGHTS: &[u8] =
     itd3_embedded::include_weights!(concat!(env!("OUT_DIR"), "/hil-weights.itd3"));
@@ -70,19 +70,16 @@ impl CmsdkUart {
 
 #[entry]
 fn main() -> ! {
-    let mut clock = match cortex_m::Peripherals::take() {
-        Some(mut p) => Some(DwtCycleCounter::start(&mut p.DCB, &mut p.DWT)),
-        None => None,
-    };
     let uart = CmsdkUart::uart0();
     let mut server = Server::<{ scratch_floats(&LARGEST) }>::new(WEIGHTS);
-    match clock.as_mut() {
-        Some(c) => server.serve_forever(c, || uart.receive(), |b| uart.transmit(b)),
-        None => server.serve_forever(
-            &mut itd3_embedded::serve::NoCycleCounter,
-            || uart.receive(),
-            |b| uart.transmit(b),
-        ),
+    let (rx, tx) = (|| uart.receive(), |b: &[u8]| uart.transmit(b));
+    match cortex_m::Peripherals::take() {
+        // QEMU does not model the DWT: the counter finds it stopped and reports no cycles
+        Some(mut p) => {
+            let mut clock = DwtCycleCounter::start(&mut p.DCB, &mut p.DWT);
+            server.serve_forever(&mut clock, rx, tx)
+        }
+        None => server.serve_forever(&mut NoCycleCounter, rx, tx),
     }
 }
 
