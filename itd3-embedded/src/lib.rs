@@ -48,6 +48,15 @@
 //!   weight-only int8 adds a sign-extending load, a move and a convert per weight: it saves
 //!   flash, not time.
 //!
+//! ## Serving a host (hardware in the loop)
+//!
+//! [`serve::Server`] is the controller's side of `itd3_core::wire`: feed it the bytes a UART
+//! receives and it hands back the reply frame, with the policy's action or a typed error for a
+//! bad frame. Its RAM is fixed by its type: 6,360 bytes for ITD3 compact (a 4,167-byte frame
+//! buffer, the reply scratch, the policy); a decoded message (4,136 bytes) lives on the stack
+//! while a frame is handled. The `hil` firmwares (`itd3-firmware`, `boards/nrf52840-dk`) are a
+//! UART driver around it, and they link only if the serving loop cannot panic.
+//!
 //! ## Kernels and host speed
 //!
 //! Every dot product sums in one fixed order on every target (eight strided partial sums,
