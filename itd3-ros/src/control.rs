@@ -222,9 +222,9 @@ impl<'a> Controller<'a> {
             return Some(Command::Stop(stop));
         }
         // A scan that arrives a little early (LiDAR jitter) is not held back a whole period.
-        let due = self.last_drive.is_none_or(|t| {
-            now.saturating_duration_since(t) >= self.config.period * 9 / 10
-        });
+        let due = self
+            .last_drive
+            .is_none_or(|t| now.saturating_duration_since(t) >= self.config.period * 9 / 10);
         if self.scan_used || !due {
             return None;
         }
@@ -243,7 +243,10 @@ impl<'a> Controller<'a> {
         self.prev_action = action.normalized;
         self.last_drive = Some(now);
         Some(Command::Drive {
-            twist: Twist::planar(action.velocity.linear as f64, action.velocity.angular as f64),
+            twist: Twist::planar(
+                action.velocity.linear as f64,
+                action.velocity.angular as f64,
+            ),
             normalized: action.normalized,
         })
     }

@@ -198,7 +198,13 @@ impl Topics {
         };
         let t_scan = topic(&node, &cfg.scan_topic, "sensor_msgs", "LaserScan", &sensor)?;
         let t_odom = topic(&node, &cfg.odom_topic, "nav_msgs", "Odometry", &sensor)?;
-        let t_goal = topic(&node, &cfg.goal_topic, "geometry_msgs", "PoseStamped", &reliable)?;
+        let t_goal = topic(
+            &node,
+            &cfg.goal_topic,
+            "geometry_msgs",
+            "PoseStamped",
+            &reliable,
+        )?;
         let t_cmd = topic(&node, &cfg.cmd_topic, "geometry_msgs", "Twist", &reliable)?;
         let scan = node
             .create_subscription(&t_scan, Some(sensor.clone()))
@@ -238,16 +244,23 @@ pub fn run(
     let started = (Instant::now(), process_cpu());
     let mut topics = Topics::open(cfg)?;
     let words = read_weights(&cfg.weights);
-    let policy = words.as_ref().map_err(|e| e.to_string()).and_then(|w| {
-        Policy::new(weight_bytes(w)).map_err(|e| {
-            format!("weight file {}: refused: {e}", cfg.weights.display())
-        })
-    });
+    let policy = match &words {
+        Ok(w) => Policy::new(weight_bytes(w)).map_err(|e| format!("refused: {e}")),
+        Err(NodeError::Weights { message, .. }) => Err(message.clone()),
+        Err(e) => Err(e.to_string()),
+    };
     let policy = match policy {
         Ok(p) => p,
         Err(message) => {
-            log(&format!("{message}; sending zero velocity and exiting"));
-            topics.publish(Twist::default())?;
+            // Repeated for a second, so that subscribers still being discovered get it too.
+            log(&format!(
+                "weight file {}: {message}; sending zero velocity for 1 s, then exiting",
+                cfg.weights.display()
+            ));
+            for _ in 0..10 {
+                topics.publish(Twist::default())?;
+                std::thread::sleep(STOP_REPEAT);
+            }
             return Err(NodeError::Weights {
                 path: cfg.weights.display().to_string(),
                 message,
@@ -292,8 +305,11 @@ pub fn run(
         if let Some(due) = controller.next_due() {
             wait = wait.min(due.saturating_duration_since(now));
         }
-        poll.poll(&mut events, Some(wait))
-            .map_err(ros("poll failed"))?;
+        match poll.poll(&mut events, Some(wait)) {
+            // a signal (Ctrl-C) woke the wait: the loop's top notices it
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            result => result.map_err(ros("poll failed"))?,
+        }
         let now = Instant::now();
         while let Ok(Some((goal, _))) = topics.goal.take() {
             log(&format!(

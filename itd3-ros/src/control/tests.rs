@@ -56,13 +56,19 @@ fn laser(k: usize) -> LaserScan {
         angle_increment: TAU / 360.0,
         range_min: 0.05,
         range_max: 3.5,
-        ranges: (0..360).map(|i| 0.5 + ((i * 7 + k) % 30) as f32 * 0.1).collect(),
+        ranges: (0..360)
+            .map(|i| 0.5 + ((i * 7 + k) % 30) as f32 * 0.1)
+            .collect(),
         ..LaserScan::default()
     }
 }
 
 /// The policy's action for `laser(k)` with the robot at (1, 2) heading 0.5 rad, goal at (4, 1).
-fn expected(policy: &mut Policy<'static, SCRATCH>, k: usize, prev: [f32; 2]) -> itd3_embedded::Action {
+fn expected(
+    policy: &mut Policy<'static, SCRATCH>,
+    k: usize,
+    prev: [f32; 2],
+) -> itd3_embedded::Action {
     let msg = laser(k);
     let scan = LidarScan {
         ranges: &msg.ranges,
@@ -100,13 +106,17 @@ fn it_stops_until_goal_odometry_and_scan_are_in_and_then_drives_as_the_runtime_d
     c.on_odometry(odom(1.0, 2.0, 0.5), t1);
     c.on_scan(laser(1), t1);
     let want1 = expected(&mut reference, 1, want.normalized);
-    assert!(matches!(c.decide(t1), Some(Command::Drive { normalized, .. }) if normalized == want1.normalized));
+    assert!(
+        matches!(c.decide(t1), Some(Command::Drive { normalized, .. }) if normalized == want1.normalized)
+    );
     // a new goal starts an episode: previous action zero again
     c.on_goal(goal(4.0, 1.0, ""));
     let t2 = t1 + Duration::from_millis(100);
     c.on_scan(laser(2), t2);
     let want2 = expected(&mut reference, 2, [0.0; 2]);
-    assert!(matches!(c.decide(t2), Some(Command::Drive { normalized, .. }) if normalized == want2.normalized));
+    assert!(
+        matches!(c.decide(t2), Some(Command::Drive { normalized, .. }) if normalized == want2.normalized)
+    );
 }
 
 #[test]
@@ -118,14 +128,21 @@ fn stale_scan_or_odometry_stops_the_robot() {
     c.on_scan(laser(0), t0);
     assert!(matches!(c.decide(t0), Some(Command::Drive { .. })));
     let late = t0 + Duration::from_millis(600);
-    assert!(matches!(c.decide(late), Some(Command::Stop(Stop::StaleOdometry(_)))));
+    assert!(matches!(
+        c.decide(late),
+        Some(Command::Stop(Stop::StaleOdometry(_)))
+    ));
     c.on_odometry(odom(1.0, 2.0, 0.5), late);
-    assert!(matches!(c.decide(late), Some(Command::Stop(Stop::StaleScan(age))) if age >= Duration::from_millis(600)));
+    assert!(
+        matches!(c.decide(late), Some(Command::Stop(Stop::StaleScan(age))) if age >= Duration::from_millis(600))
+    );
     assert_eq!(c.decide(late).unwrap().twist(), Twist::default());
     // fresh data again: it drives, with the previous action reset by the stop
     c.on_scan(laser(3), late);
     let want = expected(&mut reference(), 3, [0.0; 2]);
-    assert!(matches!(c.decide(late), Some(Command::Drive { normalized, .. }) if normalized == want.normalized));
+    assert!(
+        matches!(c.decide(late), Some(Command::Drive { normalized, .. }) if normalized == want.normalized)
+    );
 }
 
 #[test]
@@ -135,7 +152,9 @@ fn the_goal_reached_and_a_goal_in_another_frame_stop_the_robot() {
     c.on_odometry(odom(1.0, 2.0, 0.5), t0);
     c.on_scan(laser(0), t0);
     c.on_goal(goal(1.2, 2.1, "odom"));
-    assert!(matches!(c.decide(t0), Some(Command::Stop(Stop::GoalReached { distance })) if distance < 0.3));
+    assert!(
+        matches!(c.decide(t0), Some(Command::Stop(Stop::GoalReached { distance })) if distance < 0.3)
+    );
     c.on_goal(goal(4.0, 1.0, "map"));
     let stop = c.decide(t0);
     assert_eq!(
@@ -145,7 +164,10 @@ fn the_goal_reached_and_a_goal_in_another_frame_stop_the_robot() {
             odom: "odom".into()
         }))
     );
-    assert!(stop.unwrap().to_string_lossy().contains("send goals in `odom`"));
+    assert!(stop
+        .unwrap()
+        .to_string_lossy()
+        .contains("send goals in `odom`"));
 }
 
 #[test]
@@ -173,7 +195,10 @@ fn an_unusable_scan_stops_the_robot() {
     c.on_goal(goal(4.0, 1.0, "odom"));
     c.on_odometry(odom(1.0, 2.0, 0.5), t0);
     c.on_scan(LaserScan::default(), t0);
-    assert_eq!(c.decide(t0), Some(Command::Stop(Stop::BadScan(ScanError::Empty))));
+    assert_eq!(
+        c.decide(t0),
+        Some(Command::Stop(Stop::BadScan(ScanError::Empty)))
+    );
     assert_eq!(c.decide(t0), None, "reported once per scan");
 }
 

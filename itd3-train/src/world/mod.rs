@@ -327,8 +327,17 @@ impl Env for NavWorld {
 
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
         let a = [clamp_unit(action[0]), clamp_unit(action[1])];
-        let robot = self.config.robot;
         let v = self.obs_spec.bounds.scale(a);
+        self.step_velocity(v, a, obs)
+    }
+}
+
+impl NavWorld {
+    /// One step driven by a velocity command, as a robot's base takes `/cmd_vel`; `a` is the
+    /// normalised action the observation reports as the previous one (and the turn penalty
+    /// uses). [`Env::step`] is this with `v` scaled from `a`.
+    pub fn step_velocity(&mut self, v: itd3_core::Velocity, a: [f32; 2], obs: &mut [f32]) -> Step {
+        let robot = self.config.robot;
         self.pose = integrate(self.pose, v.linear, v.angular, robot.dt);
         self.prev_action = a;
         self.steps += 1;
