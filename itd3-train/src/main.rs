@@ -134,7 +134,7 @@ struct ShipArgs {
     #[arg(long)]
     world: Option<PathBuf>,
     /// Held-out test episodes for the recorded figures.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, value_parser = count)]
     episodes: usize,
     /// The weights directory.
     #[arg(long, default_value = "weights")]
@@ -153,23 +153,23 @@ struct TrainArgs {
     #[arg(long)]
     world: Option<PathBuf>,
     /// Environment steps to train for (the default fits in about 15 minutes on 2 cores).
-    #[arg(long, default_value_t = 150_000)]
+    #[arg(long, default_value_t = 150_000, value_parser = count)]
     steps: usize,
     /// Run seed (weights, exploration, training episodes).
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Threads for the updates.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = count)]
     threads: usize,
     /// Steps between validation evaluations, metrics rows and checkpoints.
-    #[arg(long, default_value_t = 10_000)]
+    #[arg(long, default_value_t = 10_000, value_parser = count)]
     eval_every: usize,
     /// Validation episodes per evaluation during training (the best evaluation picks the
     /// exported policy; validation episodes are never test episodes).
-    #[arg(long, default_value_t = 100)]
+    #[arg(long, default_value_t = 100, value_parser = count)]
     eval_episodes: usize,
     /// Held-out episodes of the final evaluation.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, value_parser = count)]
     final_episodes: usize,
     /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
     /// an existing run directory is never overwritten.
@@ -212,7 +212,7 @@ struct EvalArgs {
     #[arg(long)]
     world: Option<PathBuf>,
     /// Held-out episodes.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, value_parser = count)]
     episodes: usize,
     /// Evaluation seed (selects the held-out episodes).
     #[arg(long, default_value_t = 0)]
@@ -241,7 +241,7 @@ struct CompareArgs {
     #[arg(long, value_enum, value_delimiter = ',', default_value = "td3,itd3")]
     algos: Vec<Algo>,
     /// Seeds per algorithm (0, 1, …).
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..))]
     seeds: u64,
     /// Network widths.
     #[arg(long, value_enum, default_value = "compact")]
@@ -250,19 +250,19 @@ struct CompareArgs {
     #[arg(long)]
     world: Option<PathBuf>,
     /// Environment steps per run.
-    #[arg(long, default_value_t = 300_000)]
+    #[arg(long, default_value_t = 300_000, value_parser = count)]
     steps: usize,
     /// Held-out episodes of each final evaluation.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, value_parser = count)]
     final_episodes: usize,
     /// Threads per run.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = count)]
     threads: usize,
     /// Output directory (one run directory per algorithm and seed, plus the comparison).
     #[arg(long, default_value = "runs/compare")]
     out: PathBuf,
     /// Runs trained at the same time (each on --threads threads).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = count)]
     jobs: usize,
     /// Also write the results into this README, between the markers
     /// `<!-- results:WORLD-PRESET:begin -->` and `…:end -->` (appended if missing), with the
@@ -296,6 +296,15 @@ struct Report {
     f32: EvalReport,
     /// The same for the int8 file.
     int8: EvalReport,
+}
+
+/// A count of at least one, for clap: `--steps 0` and friends are refused with a message.
+fn count(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
 }
 
 fn load_world(path: &Option<PathBuf>) -> Result<WorldConfig, RunError> {
@@ -362,11 +371,11 @@ fn train(args: TrainArgs) -> Result<(RunDir, EvalReport), RunError> {
                 None => {
                     let world = load_world(&args.world)?;
                     let mut cfg = RunConfig::new(args.algo, args.preset, world);
-                    cfg.threads = args.threads.max(1);
+                    cfg.threads = args.threads;
                     cfg.final_eval_episodes = args.final_episodes;
                     cfg.train.total_steps = args.steps;
                     cfg.train.seed = args.seed;
-                    cfg.train.eval_every = args.eval_every.max(1);
+                    cfg.train.eval_every = args.eval_every;
                     cfg.train.eval_episodes = args.eval_episodes;
                     cfg
                 }
@@ -390,6 +399,7 @@ fn train(args: TrainArgs) -> Result<(RunDir, EvalReport), RunError> {
                     .find(|p| !p.join("config.toml").exists())
                     .unwrap_or_else(|| PathBuf::from(&base))
             });
+            cfg.validate()?;
             let dir = create_run_dir(&out)?;
             write_config(&dir.config(), &cfg)?;
             (dir, cfg, None)
@@ -988,4 +998,40 @@ fn ship(args: ShipArgs) -> Result<(), RunError> {
         readme.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zero_counts_are_refused_on_the_command_line() {
+        for args in [
+            &["itd3-train", "train", "--threads", "0"][..],
+            &["itd3-train", "train", "--steps", "0"],
+            &["itd3-train", "train", "--eval-every", "0"],
+            &["itd3-train", "train", "--eval-episodes", "0"],
+            &[
+                "itd3-train",
+                "eval",
+                "--weights",
+                "w.itd3",
+                "--episodes",
+                "0",
+            ],
+            &["itd3-train", "compare", "--seeds", "0"],
+            &["itd3-train", "compare", "--jobs", "0"],
+            &["itd3-train", "hil", "--qemu", "--episodes", "0"],
+        ] {
+            let e = Cli::try_parse_from(args)
+                .err()
+                .unwrap_or_else(|| panic!("{args:?} accepted"));
+            assert_eq!(
+                e.kind(),
+                clap::error::ErrorKind::ValueValidation,
+                "{args:?}"
+            );
+        }
+        assert!(Cli::try_parse_from(["itd3-train", "train", "--threads", "1"]).is_ok());
+    }
 }

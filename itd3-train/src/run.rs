@@ -120,6 +120,134 @@ impl RunConfig {
     }
 }
 
+impl RunConfig {
+    /// Checks every field's range (the world's included); the error names the field, as in
+    /// the configuration file (`train.exploration_noise`, `agent.td3.policy_delay`, …).
+    pub fn validate(&self) -> Result<(), RunError> {
+        let bad = |field: &str, message: String| {
+            Err(RunError::Config {
+                field: field.to_string(),
+                message,
+            })
+        };
+        // (field, value, lowest allowed, whether the lowest is allowed itself)
+        let reals = [
+            (
+                "train.exploration_noise",
+                self.train.exploration_noise,
+                0.0,
+                true,
+            ),
+            ("agent.td3.gamma", self.agent.td3.gamma, 0.0, true),
+            ("agent.td3.tau", self.agent.td3.tau, 0.0, false),
+            (
+                "agent.td3.policy_noise",
+                self.agent.td3.policy_noise,
+                0.0,
+                true,
+            ),
+            ("agent.td3.noise_clip", self.agent.td3.noise_clip, 0.0, true),
+            ("agent.td3.actor_lr", self.agent.td3.actor_lr, 0.0, false),
+            ("agent.td3.critic_lr", self.agent.td3.critic_lr, 0.0, false),
+            (
+                "agent.td3.saturation_penalty",
+                self.agent.td3.saturation_penalty,
+                0.0,
+                true,
+            ),
+            ("agent.encoder_lr", self.agent.encoder_lr, 0.0, false),
+            ("agent.beta", self.agent.beta, 0.0, true),
+            ("agent.lambda", self.agent.lambda, 0.0, true),
+        ];
+        for (field, v, lo, inclusive) in reals {
+            if !v.is_finite() || v < lo || (!inclusive && v == lo) {
+                let op = if inclusive { "≥" } else { ">" };
+                return bad(field, format!("must be finite and {op} {lo}, got {v}"));
+            }
+        }
+        if self.agent.td3.gamma >= 1.0 {
+            return bad(
+                "agent.td3.gamma",
+                format!("must be below 1, got {}", self.agent.td3.gamma),
+            );
+        }
+        if self.agent.td3.tau > 1.0 {
+            return bad(
+                "agent.td3.tau",
+                format!("must be at most 1, got {}", self.agent.td3.tau),
+            );
+        }
+        let max_width = itd3_core::spec::MAX_WIDTH;
+        let counts = [
+            ("threads", self.threads, 1, 1024),
+            (
+                "final_eval_episodes",
+                self.final_eval_episodes,
+                1,
+                usize::MAX,
+            ),
+            ("train.total_steps", self.train.total_steps, 1, usize::MAX),
+            (
+                "train.replay_capacity",
+                self.train.replay_capacity,
+                self.agent.td3.batch_size,
+                usize::MAX,
+            ),
+            ("train.eval_every", self.train.eval_every, 1, usize::MAX),
+            (
+                "train.eval_episodes",
+                self.train.eval_episodes,
+                1,
+                usize::MAX,
+            ),
+            ("agent.td3.hidden", self.agent.td3.hidden, 1, max_width),
+            (
+                "agent.td3.policy_delay",
+                self.agent.td3.policy_delay,
+                1,
+                usize::MAX,
+            ),
+            (
+                "agent.td3.batch_size",
+                self.agent.td3.batch_size,
+                1,
+                1 << 20,
+            ),
+            ("agent.latent", self.agent.latent, 1, max_width),
+        ];
+        for (field, v, lo, hi) in counts {
+            if v < lo || v > hi {
+                let range = if hi == usize::MAX {
+                    format!("at least {lo}")
+                } else {
+                    format!("{lo}..={hi}")
+                };
+                return bad(field, format!("must be {range}, got {v}"));
+            }
+        }
+        if self.threads > self.agent.td3.batch_size {
+            return bad(
+                "threads",
+                format!(
+                    "must not exceed the batch size {} (each thread takes a slice of it), got {}",
+                    self.agent.td3.batch_size, self.threads
+                ),
+            );
+        }
+        if self.train.warmup_steps > self.train.total_steps {
+            return bad(
+                "train.warmup_steps",
+                format!(
+                    "must not exceed train.total_steps ({}), got {}",
+                    self.train.total_steps, self.train.warmup_steps
+                ),
+            );
+        }
+        self.world.validate()?;
+        Ok(())
+    }
+}
+
 /// Why a run could not go on; every message is a sentence for the user.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -145,6 +273,14 @@ pub enum RunError {
         /// The file.
         path: String,
         /// The parser's message.
+        message: String,
+    },
+    /// A run configuration field is out of range.
+    #[error("run configuration: `{field}` {message}")]
+    Config {
+        /// The field, as in `config.toml`.
+        field: String,
+        /// What is wrong.
         message: String,
     },
     /// A weight file could not be written or used.
@@ -465,11 +601,17 @@ pub fn create_run_dir(dir: &Path) -> Result<RunDir, RunError> {
 /// Reads a run's `config.toml`.
 pub fn read_config(path: &Path) -> Result<RunConfig, RunError> {
     let text = fs::read_to_string(path).map_err(io("cannot read run configuration", path))?;
-    toml::from_str(&text).map_err(|e| RunError::Format {
+    let cfg: RunConfig = toml::from_str(&text).map_err(|e| RunError::Format {
         what: "run configuration",
         path: path.display().to_string(),
         message: e.to_string(),
-    })
+    })?;
+    cfg.validate().map_err(|e| RunError::Format {
+        what: "run configuration",
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    Ok(cfg)
 }
 
 /// Writes a run's `config.toml`.
@@ -483,6 +625,126 @@ pub fn write_config(path: &Path, cfg: &RunConfig) -> Result<(), RunError> {
 mod tests {
     use super::*;
     use crate::train::Trainer;
+
+    #[test]
+    fn every_preset_and_algorithm_validates() {
+        for algo in [
+            Algo::Td3,
+            Algo::Itd3,
+            Algo::Itd3NoIntrinsic,
+            Algo::Itd3NoMmd,
+        ] {
+            for preset in [PresetName::Paper, PresetName::Compact] {
+                RunConfig::new(algo, preset, WorldConfig::default())
+                    .validate()
+                    .unwrap();
+            }
+        }
+    }
+
+    #[test]
+    fn an_out_of_range_field_is_refused_by_name() {
+        let base = RunConfig::new(Algo::Itd3, PresetName::Compact, WorldConfig::default());
+        let cases: Vec<(&str, Box<dyn Fn(&mut RunConfig)>)> = vec![
+            (
+                "train.exploration_noise",
+                Box::new(|c| c.train.exploration_noise = -0.1),
+            ),
+            (
+                "agent.td3.policy_delay",
+                Box::new(|c| c.agent.td3.policy_delay = 0),
+            ),
+            ("threads", Box::new(|c| c.threads = 0)),
+            ("threads", Box::new(|c| c.threads = 300)),
+            ("train.total_steps", Box::new(|c| c.train.total_steps = 0)),
+            (
+                "train.warmup_steps",
+                Box::new(|c| c.train.warmup_steps = c.train.total_steps + 1),
+            ),
+            ("train.eval_every", Box::new(|c| c.train.eval_every = 0)),
+            (
+                "train.eval_episodes",
+                Box::new(|c| c.train.eval_episodes = 0),
+            ),
+            (
+                "train.replay_capacity",
+                Box::new(|c| c.train.replay_capacity = 10),
+            ),
+            (
+                "final_eval_episodes",
+                Box::new(|c| c.final_eval_episodes = 0),
+            ),
+            ("agent.td3.gamma", Box::new(|c| c.agent.td3.gamma = 1.0)),
+            (
+                "agent.td3.gamma",
+                Box::new(|c| c.agent.td3.gamma = f32::NAN),
+            ),
+            ("agent.td3.tau", Box::new(|c| c.agent.td3.tau = 0.0)),
+            ("agent.td3.tau", Box::new(|c| c.agent.td3.tau = 1.5)),
+            (
+                "agent.td3.policy_noise",
+                Box::new(|c| c.agent.td3.policy_noise = f32::INFINITY),
+            ),
+            (
+                "agent.td3.noise_clip",
+                Box::new(|c| c.agent.td3.noise_clip = -1.0),
+            ),
+            (
+                "agent.td3.actor_lr",
+                Box::new(|c| c.agent.td3.actor_lr = 0.0),
+            ),
+            (
+                "agent.td3.critic_lr",
+                Box::new(|c| c.agent.td3.critic_lr = -3e-4),
+            ),
+            (
+                "agent.td3.batch_size",
+                Box::new(|c| c.agent.td3.batch_size = 0),
+            ),
+            ("agent.td3.hidden", Box::new(|c| c.agent.td3.hidden = 0)),
+            (
+                "agent.td3.saturation_penalty",
+                Box::new(|c| c.agent.td3.saturation_penalty = -1.0),
+            ),
+            ("agent.latent", Box::new(|c| c.agent.latent = 5000)),
+            (
+                "agent.encoder_lr",
+                Box::new(|c| c.agent.encoder_lr = f32::NAN),
+            ),
+            ("agent.beta", Box::new(|c| c.agent.beta = -0.1)),
+            (
+                "agent.lambda",
+                Box::new(|c| c.agent.lambda = f32::NEG_INFINITY),
+            ),
+        ];
+        for (field, break_it) in cases {
+            let mut c = base.clone();
+            break_it(&mut c);
+            match c.validate() {
+                Err(RunError::Config { field: f, message }) => {
+                    assert_eq!(f, field, "{message}");
+                    assert!(!message.is_empty());
+                }
+                other => panic!("{field}: {other:?}"),
+            }
+        }
+        let mut c = base.clone();
+        c.world.episode.max_steps = 0;
+        assert!(matches!(c.validate(), Err(RunError::World(_))));
+    }
+
+    #[test]
+    fn a_config_file_with_a_bad_field_is_refused_on_reading() {
+        let dir = std::env::temp_dir().join(format!("itd3-cfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("config.toml");
+        let mut c = RunConfig::new(Algo::Td3, PresetName::Compact, WorldConfig::default());
+        c.train.exploration_noise = -1.0;
+        std::fs::write(&path, toml::to_string(&c).unwrap()).unwrap();
+        let e = read_config(&path).unwrap_err().to_string();
+        assert!(e.contains("train.exploration_noise"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     fn tiny_config() -> RunConfig {
         let mut cfg = RunConfig::new(Algo::Itd3, PresetName::Compact, WorldConfig::default());
