@@ -12,7 +12,7 @@ pub enum Arch {
     /// Plain TD3 (Fujimoto et al. 2018): actor `s → h → h → m`.
     Td3,
     /// Improved TD3: encoder `s → h → h → d` with AvgL1Norm, actor
-    /// `[AvgL1Norm(s → h), z_s] → h → h → m` (SPEC §5).
+    /// `[AvgL1Norm(s → h), z_s] → h → h → m` (docs/design.md §4).
     Itd3,
 }
 

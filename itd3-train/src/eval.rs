@@ -1,4 +1,5 @@
-//! Evaluation of a deterministic policy on held-out episodes (SPEC §3).
+//! Evaluation of a deterministic policy on a set of episodes (validation or held-out test;
+//! `crate::seeds`).
 
 use std::convert::Infallible;
 
@@ -8,7 +9,7 @@ use crate::agent::Policy;
 use crate::env::{Env, Outcome};
 use crate::seeds::EpisodeSet;
 
-/// Success, collision and timeout rates and mean steps to goal over held-out episodes.
+/// Success, collision and timeout rates and mean steps to goal over a set of episodes.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EvalReport {
     /// Episodes run.

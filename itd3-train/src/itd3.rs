@@ -1,4 +1,4 @@
-//! Improved TD3 (SPEC §5): TD3 plus a latent encoder `E`, a next-latent predictor `P` sharing
+//! Improved TD3 (docs/design.md §4): TD3 plus a latent encoder `E`, a next-latent predictor `P` sharing
 //! the encoder's W2, a curiosity reward from `P`'s error, and MMD regularisation of the latents.
 //!
 //! One update, in order:
@@ -30,12 +30,13 @@ use crate::latent::{
 };
 use crate::nn::{mean_bandwidth, mmd2_backward, mmd2_forward, Linear, MmdTape};
 use crate::replay::Batch;
+use crate::seeds::Stream;
 use crate::td3::{check_len, AgentState, Td3Config, Trainable};
 
 /// Floor of the intrinsic reward's running maximum `M₀` and of its denominator.
 pub const INTRINSIC_EPS: f32 = 1e-8;
 
-/// ITD3's hyper-parameters: TD3's plus the latent ones (defaults: SPEC §5).
+/// ITD3's hyper-parameters: TD3's plus the latent ones (defaults: docs/design.md §4).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Itd3Config {
@@ -140,7 +141,7 @@ impl Itd3 {
     /// A freshly initialised learner on `threads` threads; `seed` fixes weights and noise.
     pub fn new(obs_dim: usize, act_dim: usize, cfg: Itd3Config, seed: u64, threads: usize) -> Self {
         let (h, d, b) = (cfg.td3.hidden, cfg.latent, cfg.td3.batch_size);
-        let mut rng = StdRng::seed_from_u64(crate::seeds::derive(seed, u64::MAX));
+        let mut rng = StdRng::seed_from_u64(crate::seeds::stream(seed, Stream::Init, 0));
         let ep_net = EncoderPredictor::new(obs_dim, act_dim, h, d);
         let actor_net = LatentActor::new(obs_dim, act_dim, h, d);
         let critic_net = LatentCritic::new(obs_dim, act_dim, h, d);
@@ -347,7 +348,7 @@ impl Agent for Itd3 {
 
         // 3-5 (critics, actor) and 6 (encoder gradient) touch disjoint parameters and buffers:
         // on two threads they run side by side.
-        let noise_seed = crate::seeds::derive(self.seed, self.updates);
+        let noise_seed = crate::seeds::stream(self.seed, Stream::TargetNoise, self.updates);
         let delayed = (self.updates + 1).is_multiple_of(cfg.td3.policy_delay as u64);
         let ep_ro: &Trainable = ep;
         let (enc_loss, mut stats) = both(

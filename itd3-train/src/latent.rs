@@ -1,4 +1,4 @@
-//! ITD3's networks (SPEC §5), each an explicit forward/backward pair over a flat parameter
+//! ITD3's networks (docs/design.md §4), each an explicit forward/backward pair over a flat parameter
 //! buffer, generic over f32/f64 so the whole-network gradients are checked in f64.
 //!
 //! - [`Encoder`] `E: s → h → h → d`, ReLU, then AvgL1Norm: `z_s`. Layers W1, W2, W3.

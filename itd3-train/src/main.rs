@@ -454,7 +454,7 @@ fn run_training(
         }
         if let Some(row) = row {
             bar.set_message(format!(
-                "held-out success {}",
+                "validation success {}",
                 percent(row.eval.success_rate)
             ));
             if quiet {

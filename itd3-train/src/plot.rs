@@ -44,8 +44,8 @@ pub type Figure = (&'static str, &'static str, fn(&MetricsRow) -> f64);
 
 /// The metrics plotted per run.
 pub const FIGURES: [Figure; 5] = [
-    ("eval_return", "Evaluation return", |r| r.eval.mean_return),
-    ("eval_success", "Held-out success rate", |r| {
+    ("eval_return", "Validation return", |r| r.eval.mean_return),
+    ("eval_success", "Validation success rate", |r| {
         r.eval.success_rate
     }),
     ("critic_loss", "Critic loss", |r| r.critic_loss),

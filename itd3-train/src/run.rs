@@ -95,7 +95,7 @@ impl PresetName {
 }
 
 impl RunConfig {
-    /// A run of `algo` at `preset` widths with the defaults of SPEC §4-5.
+    /// A run of `algo` at `preset` widths with the defaults of docs/design.md §3–4.
     pub fn new(algo: Algo, preset: PresetName, world: WorldConfig) -> Self {
         let p = preset.preset();
         let mut agent = Itd3Config::default();
@@ -645,7 +645,8 @@ mod tests {
     #[test]
     fn an_out_of_range_field_is_refused_by_name() {
         let base = RunConfig::new(Algo::Itd3, PresetName::Compact, WorldConfig::default());
-        let cases: Vec<(&str, Box<dyn Fn(&mut RunConfig)>)> = vec![
+        type Breaker = Box<dyn Fn(&mut RunConfig)>;
+        let cases: Vec<(&str, Breaker)> = vec![
             (
                 "train.exploration_noise",
                 Box::new(|c| c.train.exploration_noise = -0.1),

@@ -1,4 +1,4 @@
-//! TD3 (Fujimoto, van Hoof, Meger 2018), exactly as SPEC §4: clipped double-Q, target policy
+//! TD3 (Fujimoto, van Hoof, Meger 2018), exactly as docs/design.md §3: clipped double-Q, target policy
 //! smoothing, delayed policy and target updates.
 
 use faer::Par;
@@ -11,8 +11,9 @@ use crate::adam::{soft_update, Adam};
 use crate::agent::{Agent, Policy, UpdateStats};
 use crate::nn::{Mlp, MlpTape, OutputActivation, ParamLayout};
 use crate::replay::{split_rows, Batch};
+use crate::seeds::Stream;
 
-/// TD3's hyper-parameters (defaults: SPEC §4).
+/// TD3's hyper-parameters (defaults: docs/design.md §3).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Td3Config {
@@ -338,7 +339,7 @@ impl Td3 {
     /// A freshly initialised learner; `seed` fixes initial weights and target noise; the batch
     /// is split across `threads` shards.
     pub fn new(obs_dim: usize, act_dim: usize, cfg: Td3Config, seed: u64, threads: usize) -> Self {
-        let mut rng = StdRng::seed_from_u64(crate::seeds::derive(seed, u64::MAX));
+        let mut rng = StdRng::seed_from_u64(crate::seeds::stream(seed, Stream::Init, 0));
         let h = cfg.hidden;
         let mut actor_layout = ParamLayout::new();
         let actor_net = Mlp::new(
@@ -460,7 +461,11 @@ impl Agent for Td3 {
         // Target-policy noise ε ~ N(0, σ) for the whole batch, drawn in one stream so that the
         // result does not depend on the number of shards.
         let normal = Normal::new(0.0f32, cfg.policy_noise).expect("policy_noise is finite and ≥ 0");
-        let mut rng = StdRng::seed_from_u64(crate::seeds::derive(self.seed, self.updates));
+        let mut rng = StdRng::seed_from_u64(crate::seeds::stream(
+            self.seed,
+            Stream::TargetNoise,
+            self.updates,
+        ));
         for e in &mut self.noise {
             *e = normal
                 .sample(&mut rng)
@@ -642,9 +647,15 @@ mod tests {
         for (a, b) in one.critics[1].params.iter().zip(&three.critics[1].params) {
             assert!((a - b).abs() < 1e-5);
         }
-        for (a, b) in s1.iter().zip(&s3) {
+        for (k, (a, b)) in s1.iter().zip(&s3).enumerate() {
             assert!((a.critic_loss - b.critic_loss).abs() < 1e-4 * a.critic_loss.abs().max(1.0));
-            assert_eq!(a.q_max, b.q_max);
+            // the first update sees identical weights, so the max is the same value; later
+            // ones see weights that differ in summation order only
+            if k == 0 {
+                assert_eq!(a.q_max, b.q_max);
+            } else {
+                assert!((a.q_max - b.q_max).abs() < 1e-5 * a.q_max.abs().max(1.0));
+            }
         }
         assert_ne!(
             one.actor.params,

@@ -1,8 +1,8 @@
 //! The training loop, top to bottom as in CleanRL's `td3_continuous_action.py`: act (uniform
 //! during warm-up, then policy plus Gaussian noise), step, store, reset on episode end, update,
-//! evaluate on held-out episodes every `eval_every` steps.
+//! evaluate on the run's validation episodes every `eval_every` steps.
 //!
-//! All randomness is drawn from streams derived from `(seed, step)` ([`seeds::derive`]), so the
+//! All randomness is drawn from streams derived from `(seed, stream, counter)` ([`seeds::stream`]), so the
 //! loop's state is its counters, the replay buffer and the agent: a resumed run continues
 //! exactly as the uninterrupted one would have.
 
@@ -17,7 +17,7 @@ use crate::agent::{Agent, UpdateStats};
 use crate::env::{Env, Outcome};
 use crate::eval::{evaluate, EvalReport};
 use crate::replay::{Batch, ReplayBuffer};
-use crate::seeds::{self, EpisodeSet};
+use crate::seeds::{self, EpisodeSet, Stream};
 
 /// The loop's settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -64,7 +64,8 @@ pub struct MetricsRow {
     pub episodes: u64,
     /// Fraction of the window's finished training episodes that reached the goal.
     pub train_success: f64,
-    /// Held-out evaluation at this step.
+    /// Evaluation on the run's validation episodes at this step (not held out: it picks the
+    /// kept policy).
     pub eval: EvalReport,
     /// Window mean critic loss.
     pub critic_loss: f64,
@@ -158,7 +159,7 @@ pub struct Trainer<A, E> {
     pub agent: A,
     /// The training environment.
     pub env: E,
-    /// A second copy of the environment for held-out evaluation.
+    /// A second copy of the environment for evaluation.
     pub eval_env: E,
     /// Experience.
     pub replay: ReplayBuffer,
@@ -222,7 +223,8 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
     pub fn step(&mut self) -> Option<MetricsRow> {
         let cfg = self.cfg;
         let step = self.state.step;
-        let mut rng = StdRng::seed_from_u64(seeds::derive(cfg.seed, step as u64));
+        let mut rng =
+            StdRng::seed_from_u64(seeds::stream(cfg.seed, Stream::Exploration, step as u64));
 
         // 1. Act: uniform during warm-up, then the policy plus Gaussian exploration noise.
         if step < cfg.warmup_steps {
@@ -259,13 +261,15 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
 
         // 4. Learn from a uniformly sampled batch once warm-up is over.
         if step >= cfg.warmup_steps && self.replay.len() >= self.batch.rows {
-            self.replay.sample(&mut rng, &mut self.batch);
+            let mut sampler =
+                StdRng::seed_from_u64(seeds::stream(cfg.seed, Stream::Replay, step as u64));
+            self.replay.sample(&mut sampler, &mut self.batch);
             let stats = self.agent.update(&self.batch);
             self.state.window.add(&stats);
         }
         self.state.step += 1;
 
-        // 5. Evaluate on held-out episodes.
+        // 5. Evaluate on the validation episodes.
         let due = self.state.step.is_multiple_of(cfg.eval_every.max(1)) || self.finished();
         due.then(|| {
             let row = self.evaluate_now();

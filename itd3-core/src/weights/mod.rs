@@ -1,4 +1,4 @@
-//! The weight-file format (SPEC §7), decoded in place from a byte slice (e.g. flash).
+//! The weight-file format (docs/design.md §5), decoded in place from a byte slice (e.g. flash).
 //!
 //! ```text
 //! offset  size  field

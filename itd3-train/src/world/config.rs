@@ -86,7 +86,7 @@ pub struct EpisodeConfig {
     pub min_goal_distance: f32,
 }
 
-/// Reward weights (SPEC §2). Per step, unless the episode ends:
+/// Reward weights (docs/design.md §1). Per step, unless the episode ends:
 /// `progress · (d_prev − d) − proximity · max(0, proximity_distance − clearance)
 ///  − turn · |angular action| − step`,
 /// where `d` is the goal distance and `clearance` the LiDAR's nearest reading minus the robot

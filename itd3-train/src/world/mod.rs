@@ -1,5 +1,5 @@
 //! The built-in navigation world: a differential-drive robot with a 360° LiDAR in a walled room
-//! with internal walls and random circular obstacles (SPEC §2).
+//! with internal walls and random circular obstacles (docs/design.md §1).
 
 mod config;
 mod shapes;
