@@ -21,6 +21,13 @@ pub struct Adam {
 }
 
 impl Adam {
+    /// Lengths of the first and second moments (each the parameter count).
+    pub fn moment_lens(&self) -> (usize, usize) {
+        (self.m.len(), self.v.len())
+    }
+}
+
+impl Adam {
     /// Adam for `n` parameters with PyTorch's defaults (β = 0.9, 0.999; ε = 1e-8).
     pub fn new(n: usize, lr: f32) -> Self {
         Self {

@@ -43,4 +43,9 @@ pub trait Env {
     fn reset(&mut self, seed: u64, obs: &mut [f32]);
     /// Applies an action (clamped to `[-1, 1]`); writes the next observation.
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step;
+    /// The episode in progress, as bytes a checkpoint keeps, so that a resumed run continues
+    /// it exactly.
+    fn save_episode(&self) -> Vec<u8>;
+    /// Continues the episode [`Env::save_episode`] saved; writes its current observation.
+    fn load_episode(&mut self, bytes: &[u8], obs: &mut [f32]) -> Result<(), String>;
 }

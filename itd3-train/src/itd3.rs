@@ -251,6 +251,7 @@ impl Itd3 {
             (&ep, &self.ep),
             (&actor, &self.actor),
             (&c0, &self.critics[0]),
+            (&c1, &self.critics[1]),
         ] {
             check_len(a, b)?;
         }

@@ -465,7 +465,7 @@ fn run_training(
             let ck = Checkpoint {
                 config: cfg.clone(),
                 agent: trainer.agent.snapshot(),
-                state: trainer.state.clone(),
+                state: trainer.checkpoint_state(),
                 replay: trainer.replay.clone(),
                 best: best.clone(),
             };

@@ -53,6 +53,18 @@ impl Env for Pendulum {
         self.observe(obs);
     }
 
+    fn save_episode(&self) -> Vec<u8> {
+        postcard::to_allocvec(&(self.theta, self.theta_dot, self.steps)).unwrap_or_default()
+    }
+
+    fn load_episode(&mut self, bytes: &[u8], obs: &mut [f32]) -> Result<(), String> {
+        let (theta, theta_dot, steps) =
+            postcard::from_bytes(bytes).map_err(|e| format!("pendulum episode: {e}"))?;
+        (self.theta, self.theta_dot, self.steps) = (theta, theta_dot, steps);
+        self.observe(obs);
+        Ok(())
+    }
+
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
         let u = itd3_core::action::clamp_unit(action[0]) * MAX_TORQUE;
         let (th, thdot) = (self.theta, self.theta_dot);

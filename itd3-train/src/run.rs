@@ -3,7 +3,9 @@
 //! ```text
 //! <run dir>/config.toml       everything needed to rerun (algorithm, widths, world, seeds)
 //! <run dir>/metrics.csv       one row per evaluation window (the paper's figures 1-4)
-//! <run dir>/checkpoint.bin    agent + replay + loop state, written atomically (temp + rename)
+//! <run dir>/checkpoint.bin    agent + replay + loop state + the episode in progress, written
+//!                             atomically (temp + rename): a run killed at any point and
+//!                             resumed ends with the same weights, byte for byte
 //! <run dir>/policy.itd3       the exported f32 weight file; policy-int8.itd3 the int8 one
 //! <run dir>/report.json       held-out results; report.md the same for people
 //! <run dir>/plots/*.png       curves and evaluation trajectories
@@ -231,15 +233,6 @@ impl RunConfig {
                 format!(
                     "must not exceed the batch size {} (each thread takes a slice of it), got {}",
                     self.agent.td3.batch_size, self.threads
-                ),
-            );
-        }
-        if self.train.warmup_steps > self.train.total_steps {
-            return bad(
-                "train.warmup_steps",
-                format!(
-                    "must not exceed train.total_steps ({}), got {}",
-                    self.train.total_steps, self.train.warmup_steps
                 ),
             );
         }
@@ -658,10 +651,6 @@ mod tests {
             ("threads", Box::new(|c| c.threads = 0)),
             ("threads", Box::new(|c| c.threads = 300)),
             ("train.total_steps", Box::new(|c| c.train.total_steps = 0)),
-            (
-                "train.warmup_steps",
-                Box::new(|c| c.train.warmup_steps = c.train.total_steps + 1),
-            ),
             ("train.eval_every", Box::new(|c| c.train.eval_every = 0)),
             (
                 "train.eval_episodes",
@@ -758,6 +747,84 @@ mod tests {
         cfg.train.eval_every = 400;
         cfg.train.eval_episodes = 1;
         cfg
+    }
+
+    /// Every network's parameters, targets and optimiser moments, as bits.
+    fn agent_bits(agent: &AnyAgent) -> Vec<u32> {
+        let s = agent.snapshot();
+        let bytes = postcard::to_allocvec(&s).unwrap();
+        bytes.iter().map(|&b| b as u32).collect()
+    }
+
+    /// Trains `cfg` to the end; if `stop_at` is given, the run is dropped there (as a kill
+    /// would leave it, with only its last checkpoint on disk) and resumed from that checkpoint.
+    fn train_through(cfg: &RunConfig, mut stop_at: Option<usize>) -> (AnyAgent, usize) {
+        let n = obs_dim(&cfg.world);
+        let world = NavWorld::new(cfg.world.clone()).unwrap();
+        let mut t = Trainer::new(
+            cfg.train,
+            AnyAgent::new(cfg, n),
+            world.clone(),
+            None,
+            LoopState::default(),
+        );
+        let dir = std::env::temp_dir().join(format!(
+            "itd3-resume-{}-{}",
+            std::process::id(),
+            cfg.threads
+        ));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("checkpoint.bin");
+        let mut mid_episode = 0;
+        while !t.finished() {
+            if t.step().is_some() {
+                // a checkpoint after every metrics row, as `train` writes them
+                let ck = Checkpoint {
+                    config: cfg.clone(),
+                    agent: t.agent.snapshot(),
+                    state: t.checkpoint_state(),
+                    replay: t.replay.clone(),
+                    best: None,
+                };
+                write_checkpoint(&path, &ck).unwrap();
+            }
+            if Some(t.state.step) == stop_at {
+                stop_at = None;
+                // killed between checkpoints: whatever it did since the last one is lost
+                let back = read_checkpoint(&path).unwrap();
+                let mut agent = AnyAgent::new(cfg, n);
+                agent.restore(back.agent).unwrap();
+                t = Trainer::new(
+                    cfg.train,
+                    agent,
+                    world.clone(),
+                    Some(back.replay),
+                    back.state,
+                );
+                mid_episode = t.env.steps();
+            }
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+        (t.agent, mid_episode)
+    }
+
+    #[test]
+    fn a_run_killed_mid_episode_and_resumed_ends_with_the_same_weights_bit_for_bit() {
+        for (algo, threads) in [(Algo::Itd3, 2), (Algo::Td3, 1)] {
+            let mut cfg = tiny_config();
+            cfg.algo = algo;
+            cfg.threads = threads;
+            cfg.world.sensor.noise_std = 0.02; // the noise stream must resume too
+            let (straight, _) = train_through(&cfg, None);
+            // killed at step 950: the last checkpoint (step 800) was taken mid-episode
+            let (resumed, mid_episode) = train_through(&cfg, Some(950));
+            assert!(mid_episode > 0, "the checkpoint was taken between episodes");
+            assert_eq!(
+                agent_bits(&straight),
+                agent_bits(&resumed),
+                "{algo:?} on {threads} threads"
+            );
+        }
     }
 
     #[test]

@@ -112,17 +112,24 @@ pub struct AgentState {
     pub intrinsic_max: f32,
 }
 
-/// Refuses a restored network whose size differs from the configured one.
+/// Refuses a restored network whose parameters, target or optimiser moments differ in size
+/// from the configured network's.
 pub fn check_len(restored: &Trainable, current: &Trainable) -> Result<(), String> {
-    if restored.params.len() == current.params.len() {
-        Ok(())
-    } else {
-        Err(format!(
-            "checkpoint network has {} parameters, the configuration gives {}",
-            restored.params.len(),
-            current.params.len()
-        ))
+    let want = current.params.len();
+    let (m, v) = restored.adam.moment_lens();
+    for (what, len) in [
+        ("parameters", restored.params.len()),
+        ("target parameters", restored.target.len()),
+        ("Adam first moments", m),
+        ("Adam second moments", v),
+    ] {
+        if len != want {
+            return Err(format!(
+                "checkpoint network has {len} {what}, the configuration gives {want}"
+            ));
+        }
     }
+    Ok(())
 }
 
 /// Copies `s: (B, n)` and `a: (B, m)` into `sa: (B, n + m)`: the critic's input `[s, a]`.
@@ -419,6 +426,7 @@ impl Td3 {
             .map_err(|_| "not a TD3 checkpoint".to_string())?;
         check_len(&actor, &self.actor)?;
         check_len(&c0, &self.critics[0])?;
+        check_len(&c1, &self.critics[1])?;
         self.actor = actor;
         self.critics = [c0, c1];
         self.updates = state.updates;
@@ -528,6 +536,29 @@ impl Agent for Td3 {
 mod tests {
     use super::*;
     use crate::nn::gradcheck::{assert_gradients_close, numeric_gradient};
+
+    #[test]
+    fn restore_refuses_a_second_critic_or_optimiser_of_another_size() {
+        let cfg = |hidden| Td3Config {
+            hidden,
+            batch_size: 8,
+            ..Td3Config::default()
+        };
+        let mut agent = Td3::new(5, 2, cfg(16), 1, 1);
+        let other = Td3::new(5, 2, cfg(32), 1, 1).snapshot();
+        let mut state = agent.snapshot();
+        state.nets[2] = other.nets[2].clone();
+        let e = agent.restore(state).unwrap_err();
+        assert!(e.contains("parameters"), "{e}");
+        let mut state = agent.snapshot();
+        state.nets[1].adam = Adam::new(3, 3e-4);
+        let e = agent.restore(state).unwrap_err();
+        assert!(e.contains("Adam first moments"), "{e}");
+        let mut state = agent.snapshot();
+        state.nets[0].target.pop();
+        assert!(agent.restore(state).unwrap_err().contains("target"));
+        assert!(agent.restore(agent.snapshot()).is_ok());
+    }
 
     /// The actor's gradient through the critic: analytic vs finite differences of
     /// `−mean Q₁(s, π(s)) + c Σ atanh(π(s))²` in the actor's parameters, in f64.

@@ -149,6 +149,10 @@ pub struct LoopState {
     /// Metrics rows so far.
     pub metrics: Vec<MetricsRow>,
     window: Window,
+    /// The training episode in progress ([`Env::save_episode`]); empty in checkpoints written
+    /// before exact resume, whose episode in progress restarts from its seed.
+    #[serde(default)]
+    pub episode_in_progress: Vec<u8>,
 }
 
 /// A training run of one agent on one environment.
@@ -202,11 +206,21 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
             started: Instant::now(),
             state,
         };
-        // The episode in progress at a checkpoint restarts from its seed (checkpoints are taken
-        // between steps; the partial episode's transitions are already in the replay buffer).
-        let seed = seeds::train_episode(cfg.seed, t.state.episode);
-        t.env.reset(seed, &mut t.obs);
+        // A resumed run continues the episode in progress at its checkpoint, exactly.
+        let saved = std::mem::take(&mut t.state.episode_in_progress);
+        if saved.is_empty() || t.env.load_episode(&saved, &mut t.obs).is_err() {
+            let seed = seeds::train_episode(cfg.seed, t.state.episode);
+            t.env.reset(seed, &mut t.obs);
+        }
         t
+    }
+
+    /// The loop's state for a checkpoint, the episode in progress included.
+    pub fn checkpoint_state(&self) -> LoopState {
+        LoopState {
+            episode_in_progress: self.env.save_episode(),
+            ..self.state.clone()
+        }
     }
 
     /// Wall-clock seconds of training, across resumes.

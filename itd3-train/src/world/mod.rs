@@ -65,7 +65,21 @@ pub struct NavWorld {
     prev_action: [f32; 2],
     prev_distance: f32,
     steps: usize,
+    /// Seed of the episode in progress: its layout, and (with `steps`) its sensor noise.
+    episode_seed: u64,
     rng: StdRng,
+}
+
+/// What [`NavWorld::save_episode`] keeps: the seed regenerates the layout; the rest is the
+/// robot's state within the episode.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct SavedEpisode {
+    seed: u64,
+    pose: [f32; 3],
+    goal: [f32; 2],
+    prev_action: [f32; 2],
+    prev_distance: f32,
+    steps: usize,
 }
 
 impl NavWorld {
@@ -90,6 +104,7 @@ impl NavWorld {
             prev_action: [0.0; 2],
             prev_distance: 0.0,
             steps: 0,
+            episode_seed: 0,
             rng: StdRng::seed_from_u64(0),
             config,
         })
@@ -206,11 +221,16 @@ impl NavWorld {
         let (s, c) = self.pose.heading.sin_cos();
         let origin = self.pose.position;
         let noise = self.config.sensor.noise_std;
+        // The noise of each scan has its own stream, (episode, step), so an episode continued
+        // from a checkpoint sees the same noise.
+        let mut rng = (noise > 0.0).then(|| {
+            StdRng::seed_from_u64(crate::seeds::derive(self.episode_seed, self.steps as u64))
+        });
         for (k, d) in self.beam_dirs.iter().enumerate() {
             let dir = Vector2::new(c * d.x - s * d.y, s * d.x + c * d.y);
             let mut r = self.cast(origin, dir);
-            if noise > 0.0 && r.is_finite() {
-                let n: f32 = StandardNormal.sample(&mut self.rng);
+            if let Some(rng) = rng.as_mut().filter(|_| r.is_finite()) {
+                let n: f32 = StandardNormal.sample(rng);
                 r += noise * n;
             }
             self.ranges[k] = r;
@@ -314,6 +334,7 @@ impl Env for NavWorld {
     }
 
     fn reset(&mut self, seed: u64, obs: &mut [f32]) {
+        self.episode_seed = seed;
         self.rng = StdRng::seed_from_u64(seed);
         // A validated world always has free space, so the relaxed attempts succeed unless the
         // free space is a sliver the sampler keeps missing; then the previous episode's start
@@ -323,6 +344,32 @@ impl Env for NavWorld {
         let _ = placed;
         let (pose, goal) = (self.pose, self.goal);
         self.set_scene(pose, goal, obs);
+    }
+
+    fn save_episode(&self) -> Vec<u8> {
+        let p = self.pose;
+        let saved = SavedEpisode {
+            seed: self.episode_seed,
+            pose: [p.position.x, p.position.y, p.heading],
+            goal: [self.goal.x, self.goal.y],
+            prev_action: self.prev_action,
+            prev_distance: self.prev_distance,
+            steps: self.steps,
+        };
+        postcard::to_allocvec(&saved).unwrap_or_default()
+    }
+
+    fn load_episode(&mut self, bytes: &[u8], obs: &mut [f32]) -> Result<(), String> {
+        let s: SavedEpisode =
+            postcard::from_bytes(bytes).map_err(|e| format!("saved episode: {e}"))?;
+        self.reset(s.seed, obs);
+        self.pose = Pose2::new(s.pose[0], s.pose[1], s.pose[2]);
+        self.goal = Point2::new(s.goal[0], s.goal[1]);
+        self.prev_action = s.prev_action;
+        self.prev_distance = s.prev_distance;
+        self.steps = s.steps;
+        self.observe(obs);
+        Ok(())
     }
 
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
