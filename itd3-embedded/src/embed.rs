@@ -24,3 +24,34 @@ macro_rules! include_weights {
         &FILE.0
     }};
 }
+
+/// Defines the panic handler of a firmware that must never panic: it calls a function that is
+/// defined nowhere, so the release build links only if the optimiser removed every panic path
+/// from what the firmware runs (the technique of the `panic-never` crate). A firmware crate
+/// with a `find-panics` feature gets a handler that loops instead, to locate a panic path with
+/// a disassembler.
+///
+/// ```ignore
+/// #![no_std]
+/// #![no_main]
+/// itd3_embedded::panic_never!();
+/// ```
+#[macro_export]
+macro_rules! panic_never {
+    () => {
+        #[panic_handler]
+        fn panic(_: &core::panic::PanicInfo) -> ! {
+            extern "Rust" {
+                /// Defined nowhere: referencing it makes any reachable panic a link error.
+                fn itd3_firmware_can_panic() -> !;
+            }
+            // SAFETY: never executed; if this handler is reachable the link fails first.
+            #[cfg(not(feature = "find-panics"))]
+            unsafe {
+                itd3_firmware_can_panic()
+            }
+            #[cfg(feature = "find-panics")]
+            loop {}
+        }
+    };
+}

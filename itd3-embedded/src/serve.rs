@@ -69,6 +69,25 @@ impl CycleCounter for DwtCycleCounter {
     }
 }
 
+/// Serves `weights` forever on a Cortex-M controller: `receive` blocks until a byte arrives,
+/// `transmit` sends bytes; replies carry DWT cycle counts where the core counts cycles. What
+/// the `hil` firmwares run after setting up their UART.
+#[cfg(feature = "cortex-m")]
+pub fn serve_cortex_m<const N: usize>(
+    weights: &[u8],
+    receive: impl FnMut() -> u8,
+    transmit: impl FnMut(&[u8]),
+) -> ! {
+    let mut server = Server::<N>::new(weights);
+    match cortex_m::Peripherals::take() {
+        Some(mut p) => {
+            let mut clock = DwtCycleCounter::start(&mut p.DCB, &mut p.DWT);
+            server.serve_forever(&mut clock, receive, transmit)
+        }
+        None => server.serve_forever(&mut NoCycleCounter, receive, transmit),
+    }
+}
+
 /// The serving state: the policy (or why its weight file was refused), the frame being
 /// received and the session's next sequence number. RAM: `size_of::<Server<N>>()`, about
 /// 4.3 KB plus the policy's scratch; decoding a frame takes about 4.2 KB of stack more.

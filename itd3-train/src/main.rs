@@ -591,6 +591,18 @@ fn finish_run(
     Ok(f32_report)
 }
 
+/// The rates of a report, as `eval` and `hil` print them.
+fn rates(r: &EvalReport) -> String {
+    format!(
+        "success {}, collision {}, timeout {} (collision + timeout {}), mean steps to goal {}",
+        percent(r.success_rate),
+        percent(r.collision_rate),
+        percent(r.timeout_rate),
+        percent(r.collision_or_timeout_rate),
+        steps_str(r.mean_steps_to_goal)
+    )
+}
+
 fn steps_str(s: Option<f64>) -> String {
     s.map(|v| format!("{v:.1}")).unwrap_or_else(|| "–".into())
 }
@@ -610,14 +622,10 @@ fn eval(args: EvalArgs) -> Result<(), RunError> {
         );
     } else {
         out!(
-            "{} held-out episodes on `{}`: success {}, collision {}, timeout {} (collision + timeout {}), mean steps to goal {}",
+            "{} held-out episodes on `{}`: {}",
             r.episodes,
             world.name,
-            percent(r.success_rate),
-            percent(r.collision_rate),
-            percent(r.timeout_rate),
-            percent(r.collision_or_timeout_rate),
-            steps_str(r.mean_steps_to_goal)
+            rates(&r)
         );
     }
     Ok(())
@@ -700,14 +708,10 @@ fn hil(args: HilArgs) -> Result<(), RunError> {
         out!("{}", serde_json::to_string(&j).unwrap_or_default());
     } else {
         out!(
-            "{} held-out episodes on `{}`, every action from the board ({board}): success {}, collision {}, timeout {} (collision + timeout {}), mean steps to goal {}",
+            "{} held-out episodes on `{}`, every action from the board ({board}): {}",
             r.episodes,
             world.name,
-            percent(r.success_rate),
-            percent(r.collision_rate),
-            percent(r.timeout_rate),
-            percent(r.collision_or_timeout_rate),
-            steps_str(r.mean_steps_to_goal)
+            rates(r)
         );
         if let Some(t) = report.round_trip_us {
             out!(

@@ -11,7 +11,7 @@
 use cortex_m_rt::entry;
 use itd3_embedded::itd3_core::{Arch, ModelSpec, ObsSpec, Preset};
 use itd3_embedded::scratch_floats;
-use itd3_embedded::serve::{DwtCycleCounter, NoCycleCounter, Server};
+use itd3_embedded::serve::serve_cortex_m;
 
 static WEIGHTS: &[u8] =
     itd3_embedded::include_weights!(concat!(env!("OUT_DIR"), "/hil-weights.itd3"));
@@ -105,28 +105,7 @@ impl Uart {
 #[entry]
 fn main() -> ! {
     let uart = Uart::vcom();
-    let mut server = Server::<{ scratch_floats(&LARGEST) }>::new(WEIGHTS);
-    let (rx, tx) = (|| uart.receive(), |b: &[u8]| uart.transmit(b));
-    match cortex_m::Peripherals::take() {
-        Some(mut p) => {
-            let mut clock = DwtCycleCounter::start(&mut p.DCB, &mut p.DWT);
-            server.serve_forever(&mut clock, rx, tx)
-        }
-        None => server.serve_forever(&mut NoCycleCounter, rx, tx),
-    }
+    serve_cortex_m::<{ scratch_floats(&LARGEST) }>(WEIGHTS, || uart.receive(), |b| uart.transmit(b))
 }
 
-#[panic_handler]
-fn panic(_: &core::panic::PanicInfo) -> ! {
-    extern "Rust" {
-        /// Defined nowhere: referencing it makes any reachable panic a link error.
-        fn itd3_serving_loop_can_panic() -> !;
-    }
-    // SAFETY: never executed; if this handler is reachable the link fails before anything runs.
-    #[cfg(not(feature = "find-panics"))]
-    unsafe {
-        itd3_serving_loop_can_panic()
-    }
-    #[cfg(feature = "find-panics")]
-    loop {}
-}
+itd3_embedded::panic_never!();

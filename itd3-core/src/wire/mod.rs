@@ -210,6 +210,16 @@ pub fn encode_frame(
     Ok(len + 1)
 }
 
+/// [`encode_frame`] into a new vector, for hosts and tests.
+#[cfg(any(feature = "alloc", test))]
+pub fn frame_to_vec(seq: u32, msg: &Message) -> Result<alloc::vec::Vec<u8>, ErrorCode> {
+    let mut scratch = alloc::vec![0u8; MAX_PAYLOAD];
+    let mut out = alloc::vec![0u8; MAX_FRAME];
+    let n = encode_frame(seq, msg, &mut scratch, &mut out)?;
+    out.truncate(n);
+    Ok(out)
+}
+
 /// Decodes one COBS-decoded frame (postcard bytes + CRC) into its sequence number and message.
 pub fn decode_payload(payload: &[u8]) -> Result<(u32, Message), FrameError> {
     let no_seq = |code| FrameError { code, seq: NO_SEQ };

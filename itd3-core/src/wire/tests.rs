@@ -5,11 +5,7 @@ use alloc::vec::Vec;
 use proptest::prelude::*;
 
 fn frame(seq: u32, msg: &Message) -> Vec<u8> {
-    let mut scratch = vec![0u8; MAX_PAYLOAD];
-    let mut out = vec![0u8; MAX_FRAME];
-    let n = encode_frame(seq, msg, &mut scratch, &mut out).unwrap();
-    out.truncate(n);
-    out
+    frame_to_vec(seq, msg).unwrap()
 }
 
 fn read_all(bytes: &[u8]) -> Vec<Result<(u32, Message), FrameError>> {

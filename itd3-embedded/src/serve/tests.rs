@@ -1,7 +1,7 @@
 use super::*;
 use itd3_core::wire::{
-    cobs_decode_in_place, cobs_encode, decode_payload, max_encoded_len, ObsFloats, ScanRanges,
-    MAX_PAYLOAD, NO_SEQ,
+    cobs_decode_in_place, cobs_encode, decode_payload, frame_to_vec, max_encoded_len, ObsFloats,
+    ScanRanges, NO_SEQ,
 };
 use itd3_core::{Arch, ModelSpec, ObsSpec, Preset};
 
@@ -50,11 +50,7 @@ fn send_bytes(server: &mut TestServer, bytes: &[u8]) -> Vec<(u32, Message)> {
 }
 
 fn frame(seq: u32, msg: &Message) -> Vec<u8> {
-    let mut scratch = vec![0u8; MAX_PAYLOAD];
-    let mut out = vec![0u8; MAX_FRAME];
-    let n = encode_frame(seq, msg, &mut scratch, &mut out).unwrap();
-    out.truncate(n);
-    out
+    frame_to_vec(seq, msg).unwrap()
 }
 
 fn send(server: &mut TestServer, seq: u32, msg: &Message) -> (u32, Message) {

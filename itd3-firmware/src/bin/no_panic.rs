@@ -43,17 +43,4 @@ fn main() -> ! {
     loop {}
 }
 
-#[panic_handler]
-fn panic(_: &core::panic::PanicInfo) -> ! {
-    extern "Rust" {
-        /// Defined nowhere: referencing it makes any reachable panic a link error.
-        fn itd3_inference_path_can_panic() -> !;
-    }
-    // SAFETY: never executed; if this handler is reachable the link fails before anything runs.
-    #[cfg(not(feature = "find-panics"))]
-    unsafe {
-        itd3_inference_path_can_panic()
-    }
-    #[cfg(feature = "find-panics")]
-    loop {}
-}
+itd3_embedded::panic_never!();

@@ -18,6 +18,16 @@ fn controller() -> Controller<'static> {
     Controller::new(Policy::new(WEIGHTS).unwrap(), config())
 }
 
+/// A controller with a goal at (4, 1), the robot at (1, 2) heading 0.5 rad and `laser(0)`, all
+/// arrived at `t0`.
+fn ready(t0: Instant) -> Controller<'static> {
+    let mut c = controller();
+    c.on_goal(goal(4.0, 1.0, "odom"));
+    c.on_odometry(odom(1.0, 2.0, 0.5), t0);
+    c.on_scan(laser(0), t0);
+    c
+}
+
 fn reference() -> Policy<'static, SCRATCH> {
     Policy::new(WEIGHTS).unwrap()
 }
@@ -122,10 +132,7 @@ fn it_stops_until_goal_odometry_and_scan_are_in_and_then_drives_as_the_runtime_d
 #[test]
 fn stale_scan_or_odometry_stops_the_robot() {
     let t0 = Instant::now();
-    let mut c = controller();
-    c.on_goal(goal(4.0, 1.0, "odom"));
-    c.on_odometry(odom(1.0, 2.0, 0.5), t0);
-    c.on_scan(laser(0), t0);
+    let mut c = ready(t0);
     assert!(matches!(c.decide(t0), Some(Command::Drive { .. })));
     let late = t0 + Duration::from_millis(600);
     assert!(matches!(
@@ -173,10 +180,7 @@ fn the_goal_reached_and_a_goal_in_another_frame_stop_the_robot() {
 #[test]
 fn at_most_one_command_per_control_period() {
     let t0 = Instant::now();
-    let mut c = controller();
-    c.on_goal(goal(4.0, 1.0, "odom"));
-    c.on_odometry(odom(1.0, 2.0, 0.5), t0);
-    c.on_scan(laser(0), t0);
+    let mut c = ready(t0);
     assert!(matches!(c.decide(t0), Some(Command::Drive { .. })));
     let early = t0 + Duration::from_millis(30);
     c.on_odometry(odom(1.0, 2.0, 0.5), early);
