@@ -133,28 +133,30 @@ fn process_cpu() -> Duration {
     Duration::from_nanos(total)
 }
 
-/// Reads a weight file into 4-byte aligned memory, as the runtime requires.
-pub fn read_weights(path: &std::path::Path) -> Result<Vec<u32>, NodeError> {
-    let err = |message: String| NodeError::Weights {
-        path: path.display().to_string(),
-        message,
-    };
-    let bytes = std::fs::read(path).map_err(|e| err(e.to_string()))?;
-    let mut words = vec![0u32; bytes.len().div_ceil(4)];
-    bytemuck::cast_slice_mut::<u32, u8>(&mut words)[..bytes.len()].copy_from_slice(&bytes);
-    // The file's own length, not the padded one: keep it with the words.
-    words.push(bytes.len() as u32);
-    Ok(words)
+/// A weight file in 4-byte aligned memory, as the runtime requires.
+pub struct AlignedFile {
+    words: Vec<u32>,
+    len: usize,
 }
 
-/// The weight file's bytes in memory from [`read_weights`].
-pub fn weight_bytes(words: &[u32]) -> &[u8] {
-    match words.split_last() {
-        Some((&len, body)) => {
-            let bytes: &[u8] = bytemuck::cast_slice(body);
-            &bytes[..(len as usize).min(bytes.len())]
-        }
-        None => &[],
+impl AlignedFile {
+    /// Reads `path`.
+    pub fn read(path: &std::path::Path) -> Result<Self, NodeError> {
+        let bytes = std::fs::read(path).map_err(|e| NodeError::Weights {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        let mut words = vec![0u32; bytes.len().div_ceil(4)];
+        bytemuck::cast_slice_mut::<u32, u8>(&mut words)[..bytes.len()].copy_from_slice(&bytes);
+        Ok(Self {
+            words,
+            len: bytes.len(),
+        })
+    }
+
+    /// The file's bytes.
+    pub fn bytes(&self) -> &[u8] {
+        &bytemuck::cast_slice(&self.words)[..self.len]
     }
 }
 
@@ -243,9 +245,9 @@ pub fn run(
 ) -> Result<Figures, NodeError> {
     let started = (Instant::now(), process_cpu());
     let mut topics = Topics::open(cfg)?;
-    let words = read_weights(&cfg.weights);
-    let policy = match &words {
-        Ok(w) => Policy::new(weight_bytes(w)).map_err(|e| format!("refused: {e}")),
+    let file = AlignedFile::read(&cfg.weights);
+    let policy = match &file {
+        Ok(f) => Policy::new(f.bytes()).map_err(|e| format!("refused: {e}")),
         Err(NodeError::Weights { message, .. }) => Err(message.clone()),
         Err(e) => Err(e.to_string()),
     };
