@@ -40,7 +40,7 @@
 //!
 //! - Code: the whole golden-vector firmware (runtime, semihosting, formatting, startup) is
 //!   41,108 bytes of `.text`; the no-panic firmware (load + `act` only) is 17,604 bytes.
-//! - RAM: `Policy` for ITD3 compact is 1,672 bytes (on the stack; `.data` 0, `.bss` 8).
+//! - RAM: `Policy` for ITD3 compact is 1,676 bytes (on the stack; `.data` 0, `.bss` 8).
 //! - Instructions per `act`, ITD3 compact (`itd3-firmware/count-instructions.sh`): 104,306
 //!   with f32 weights, 155,373 with int8. The f32 inner loop is two `vldr` and one `vmla` per
 //!   weight, the eight sums staying in FPU registers (weights are read as `&[f32]` in place,

@@ -4,7 +4,7 @@ use itd3_core::action::clamp_unit;
 use itd3_core::geometry::RobotFrameVector;
 use itd3_core::spec::MAX_LAYERS;
 use itd3_core::weights::DenseLayer;
-use itd3_core::{math, Arch, LidarScan, ModelSpec, ObsSpec, Velocity, WeightFile};
+use itd3_core::{math, Arch, Encoding, LidarScan, ModelSpec, ObsSpec, Velocity, WeightFile};
 
 use crate::kernels::{dense, relu, tanh};
 use crate::Error;
@@ -27,6 +27,7 @@ pub struct Action {
 pub struct Policy<'a, const N: usize> {
     model: ModelSpec,
     obs_spec: ObsSpec,
+    encoding: Encoding,
     layers: [Option<DenseLayer<'a>>; MAX_LAYERS],
     scratch: [f32; N],
 }
@@ -59,6 +60,7 @@ impl<'a, const N: usize> Policy<'a, N> {
         Ok(Self {
             model,
             obs_spec: file.header.obs,
+            encoding: file.header.encoding,
             layers,
             scratch: [0.0; N],
         })
@@ -67,6 +69,11 @@ impl<'a, const N: usize> Policy<'a, N> {
     /// The model's widths.
     pub fn model(&self) -> &ModelSpec {
         &self.model
+    }
+
+    /// How the file stores its weights (f32 or int8).
+    pub fn encoding(&self) -> Encoding {
+        self.encoding
     }
 
     /// The observation spec the model was trained with.

@@ -21,7 +21,7 @@ use itd3_core::wire::{
     encode_frame, BoardInfo, ErrorCode, FrameError, FrameReader, Message, MAX_FRAME,
     MAX_REPLY_FRAME, MAX_REPLY_PAYLOAD, MAX_SCAN_BEAMS, PROTOCOL_VERSION,
 };
-use itd3_core::{LidarScan, WeightFile};
+use itd3_core::LidarScan;
 
 use crate::{Error, Policy};
 
@@ -105,18 +105,18 @@ impl<'a, const N: usize> Server<'a, N> {
     /// every request with [`ErrorCode::NoPolicy`] (see [`Self::policy_error`]).
     pub fn new(weights: &'a [u8]) -> Self {
         let policy = Policy::new(weights);
-        let info = match (&policy, WeightFile::decode(weights)) {
-            (Ok(p), Ok(file)) => Some(BoardInfo {
+        let info = match &policy {
+            Ok(p) => Some(BoardInfo {
                 protocol: PROTOCOL_VERSION,
                 model: *p.model(),
                 obs: *p.obs_spec(),
-                encoding: file.header.encoding,
+                encoding: p.encoding(),
                 weights_len: weights.len() as u32,
                 weights_crc: crc32(weights),
                 max_scan_beams: MAX_SCAN_BEAMS as u32,
                 cycle_counter: false,
             }),
-            _ => None,
+            Err(_) => None,
         };
         Self {
             policy,

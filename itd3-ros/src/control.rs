@@ -221,10 +221,9 @@ impl<'a> Controller<'a> {
             self.last_drive = None;
             return Some(Command::Stop(stop));
         }
-        // A scan that arrives a little early (LiDAR jitter) is not held back a whole period.
         let due = self
             .last_drive
-            .is_none_or(|t| now.saturating_duration_since(t) >= self.config.period * 9 / 10);
+            .is_none_or(|t| now.saturating_duration_since(t) >= self.min_spacing());
         if self.scan_used || !due {
             return None;
         }
@@ -251,11 +250,17 @@ impl<'a> Controller<'a> {
         })
     }
 
+    /// The shortest time between two drive commands: 90 % of the control period, so that a
+    /// scan arriving a little early (LiDAR jitter) is not held back a whole period.
+    fn min_spacing(&self) -> Duration {
+        self.config.period * 9 / 10
+    }
+
     /// When [`Self::decide`] should next be asked without a new message: the next control
     /// period boundary, for a scan that came early.
     pub fn next_due(&self) -> Option<Instant> {
         match (self.scan_used, self.last_drive) {
-            (false, Some(t)) => Some(t + self.config.period * 9 / 10),
+            (false, Some(t)) => Some(t + self.min_spacing()),
             _ => None,
         }
     }

@@ -16,6 +16,7 @@ use itd3_core::{ObsSpec, Velocity};
 use itd3_ros::msgs::{Header, LaserScan, Odometry, Point, Pose, PoseStamped, Quaternion, Twist};
 use itd3_train::env::{Env, Outcome};
 use itd3_train::eval::evaluate;
+use itd3_train::hil::Spread;
 use itd3_train::run::RuntimePolicy;
 use itd3_train::seeds::EpisodeSet;
 use itd3_train::world::{NavWorld, WorldConfig};
@@ -300,11 +301,6 @@ fn eval_outcomes(world: &WorldConfig) -> Vec<(Outcome, usize)> {
     outcomes
 }
 
-fn percentile(v: &mut [Duration], q: f64) -> Duration {
-    v.sort();
-    v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1]
-}
-
 #[test]
 fn the_node_drives_a_simulated_robot_as_eval_does_and_stops_it_safely() {
     if !in_private_netns("the_node_drives_a_simulated_robot_as_eval_does_and_stops_it_safely") {
@@ -370,15 +366,13 @@ fn the_node_drives_a_simulated_robot_as_eval_does_and_stops_it_safely() {
             }
         }
     }
-    let (median, p99) = (
-        percentile(&mut round_trips, 0.5),
-        percentile(&mut round_trips, 0.99),
-    );
+    let mut micros: Vec<f64> = round_trips.iter().map(|d| d.as_secs_f64() * 1e6).collect();
+    let spread = Spread::of(&mut micros).expect("steps were driven");
     eprintln!(
-        "{} steps; robot side, scan published to its /cmd_vel received: median {} µs, p99 {} µs",
+        "{} steps; robot side, scan published to its /cmd_vel received: median {:.0} µs, p99 {:.0} µs",
         round_trips.len(),
-        median.as_micros(),
-        p99.as_micros()
+        spread.median,
+        spread.p99
     );
     let outcomes = |v: &[(Outcome, usize)]| v.iter().map(|(o, _)| *o).collect::<Vec<_>>();
     assert_eq!(

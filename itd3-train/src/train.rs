@@ -2,9 +2,9 @@
 //! during warm-up, then policy plus Gaussian noise), step, store, reset on episode end, update,
 //! evaluate on the run's validation episodes every `eval_every` steps.
 //!
-//! All randomness is drawn from streams derived from `(seed, stream, counter)` ([`seeds::stream`]), so the
-//! loop's state is its counters, the replay buffer and the agent: a resumed run continues
-//! exactly as the uninterrupted one would have.
+//! All randomness is drawn from streams derived from `(seed, stream, counter)`
+//! ([`seeds::stream`]), so the loop's state is its counters, the replay buffer, the agent and
+//! the episode in progress: a resumed run continues exactly as the uninterrupted one would have.
 
 use std::time::Instant;
 
