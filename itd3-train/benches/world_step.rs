@@ -1,19 +1,22 @@
-//! Throughput of one `step` of the default world (ray casts, collision, reward, observation).
+//! Throughput of one `step` of the built-in worlds (ray casts, collision, reward, observation
+//! through `bin_scan`), with the default 360-ray LiDAR and with one ray per bin (24), and of
+//! the LiDAR cast alone, culled against brute force.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use itd3_core::Pose2;
 use itd3_train::env::Env;
-use itd3_train::world::NavWorld;
+use itd3_train::world::{Lidar, NavWorld, WorldConfig};
 use std::hint::black_box;
 
-fn bench_step(c: &mut Criterion) {
-    let mut world = NavWorld::default_world();
+fn bench_world(c: &mut Criterion, name: &str, config: WorldConfig) {
+    let mut world = NavWorld::new(config).expect("a built-in world is valid");
     let mut obs = vec![0.0; world.obs_dim()];
     let mut seed = 0;
     world.reset(seed, &mut obs);
     let mut k = 0u32;
     let mut group = c.benchmark_group("world");
     group.throughput(Throughput::Elements(1));
-    group.bench_function("step", |b| {
+    group.bench_function(name, |b| {
         b.iter(|| {
             k = k.wrapping_add(1);
             // a wandering action so episodes end in all three ways
@@ -29,5 +32,31 @@ fn bench_step(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_step);
+fn bench_step(c: &mut Criterion) {
+    bench_world(c, "step_default_360_rays", WorldConfig::default());
+    let mut sparse = WorldConfig::default();
+    sparse.sensor.rays = sparse.sensor.beams;
+    bench_world(c, "step_default_24_rays", sparse);
+    bench_world(c, "step_generated_360_rays", WorldConfig::generated());
+}
+
+fn bench_cast(c: &mut Criterion) {
+    let mut world = NavWorld::default_world();
+    let mut obs = vec![0.0; world.obs_dim()];
+    world.reset(5, &mut obs);
+    let (walls, circles) = (world.walls().to_vec(), world.obstacles().to_vec());
+    let pose = Pose2::new(3.0, 5.0, 0.4);
+    let mut lidar = Lidar::new(360);
+    let mut ranges = vec![0.0; 360];
+    let mut group = c.benchmark_group("lidar_360");
+    group.bench_function("culled", |b| {
+        b.iter(|| lidar.cast(black_box(pose), &walls, &circles, 3.5, &mut ranges))
+    });
+    group.bench_function("brute_force", |b| {
+        b.iter(|| lidar.cast_all(black_box(pose), &walls, &circles, 3.5, &mut ranges))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_step, bench_cast);
 criterion_main!(benches);

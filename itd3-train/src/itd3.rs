@@ -3,8 +3,9 @@
 //!
 //! One update, in order:
 //! 1. latents with the online `E`/`P`: `z_s = E(s)`, `ẑ = P(z_s, a)`, `z' = E(s')` (no grad);
-//! 2. intrinsic reward `e = ‖ẑ − z'‖²`, running max `M ← max(M, max e)`,
-//!    `R = r + β e / (M + 1e-8)`;
+//! 2. intrinsic reward `e = ‖ẑ − z'‖²`, normaliser `M ← max(ρ M, max e)`,
+//!    `R = r + β e / (M + 1e-8)`; `ρ = 1` is the paper's running maximum, read literally, and
+//!    `ρ < 1` lets `M` forget an early spike (`intrinsic_max_decay`, docs/design.md §4);
 //! 3. TD target from the **target** copies of every network (E/P included, soft-updated with τ):
 //!    `a' = clip(π_t(s', E_t(s')) + ε)`, `y = R + γ (1 − terminal) min_i Q_t,i(s', a', E_t(s'),
 //!    P_t(E_t(s'), a'))`;
@@ -50,7 +51,21 @@ pub struct Itd3Config {
     pub beta: f32,
     /// Weight λ of the MMD term (0 disables it: the `itd3-no-mmd` ablation).
     pub lambda: f32,
+    /// Per-update decay ρ of the intrinsic reward's normaliser `M ← max(ρ M, max e)`:
+    /// 1 is the paper's running maximum (one early spike of the predictor's error then mutes
+    /// the curiosity signal for the rest of the run); below 1, `M` tracks the recent errors
+    /// (half-life `ln 2 / (1 − ρ)` updates). Default 1, the paper's reading.
+    #[serde(default = "one")]
+    pub intrinsic_max_decay: f32,
 }
+
+fn one() -> f32 {
+    1.0
+}
+
+/// Our intrinsic normaliser decay (`--intrinsic-norm decaying`): a half-life of about 700
+/// updates, so `M` follows the predictor's error as it falls during training.
+pub const DECAYING_MAX: f32 = 0.999;
 
 impl Default for Itd3Config {
     fn default() -> Self {
@@ -60,6 +75,7 @@ impl Default for Itd3Config {
             encoder_lr: 3e-4,
             beta: 0.1,
             lambda: 1.0,
+            intrinsic_max_decay: 1.0,
         }
     }
 }
@@ -338,7 +354,9 @@ impl Agent for Itd3 {
             }
         }
         let batch_max = cw.reward.iter().fold(0.0f32, |m, &e| m.max(e));
-        self.intrinsic_max = self.intrinsic_max.max(batch_max);
+        self.intrinsic_max = (cfg.intrinsic_max_decay * self.intrinsic_max)
+            .max(batch_max)
+            .max(INTRINSIC_EPS);
         let denom = self.intrinsic_max + INTRINSIC_EPS;
         let mut intrinsic_sum = 0.0;
         for (r, &ext) in cw.reward.iter_mut().zip(&batch.rew) {
@@ -615,6 +633,32 @@ mod tests {
         };
         let s = Itd3::new(5, 2, off, 1, 1).update(&batch(0));
         assert_eq!(s.intrinsic_mean, Some(0.0));
+    }
+
+    #[test]
+    fn a_decaying_normaliser_forgets_a_spike_and_the_literal_one_does_not() {
+        for (decay, forgets) in [(1.0, false), (0.5, true)] {
+            let cfg = Itd3Config {
+                intrinsic_max_decay: decay,
+                ..small()
+            };
+            let mut agent = Itd3::new(5, 2, cfg, 1, 1);
+            agent.update(&batch(0));
+            agent.intrinsic_max = 1e6; // a spike
+            let s = agent.update(&batch(1));
+            let alive = s.intrinsic_mean.unwrap() > 1e-3;
+            assert!(!alive, "a fresh spike mutes the bonus in both readings");
+            for k in 2..40 {
+                agent.update(&batch(k));
+            }
+            let s = agent.update(&batch(40));
+            let alive = s.intrinsic_mean.unwrap() > 1e-3;
+            assert_eq!(
+                alive, forgets,
+                "decay {decay}: bonus {:?}",
+                s.intrinsic_mean
+            );
+        }
     }
 
     #[test]

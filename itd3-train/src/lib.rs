@@ -9,6 +9,7 @@ pub mod compare;
 pub mod env;
 pub mod eval;
 pub mod export;
+pub mod failures;
 pub mod hil;
 pub mod itd3;
 pub mod latent;

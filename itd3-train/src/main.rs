@@ -3,7 +3,7 @@
 //!
 //! With no arguments it trains ITD3 (compact preset) on the built-in world.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -14,18 +14,19 @@ use itd3_core::Encoding;
 use itd3_train::compare::{replace_section, results_section, results_table, RunSummary};
 use itd3_train::eval::{evaluate, EvalReport};
 use itd3_train::export::weight_file;
+use itd3_train::failures::{evaluate_failures, FailureReport};
 use itd3_train::hil::{self, qemu::Qemu, Board, Input, Spread};
 use itd3_train::plot::{draw_curves, draw_run, Curve};
 use itd3_train::render::{draw_episodes, EpisodeTrace};
 use itd3_train::run::{
     create_run_dir, evaluate_file, export_both, obs_dim, read_checkpoint, read_config,
     write_checkpoint, write_config, write_metrics, Algo, AnyAgent, BestPolicy, Checkpoint,
-    PresetName, RunConfig, RunDir, RunError,
+    PresetName, RunConfig, RunDir, RunError, RuntimePolicy,
 };
 use itd3_train::seeds::EpisodeSet;
 use itd3_train::ship::ShippedFile;
 use itd3_train::train::{LoopState, MetricsRow, Trainer};
-use itd3_train::world::{NavWorld, WorldConfig};
+use itd3_train::world::{GeneratorConfig, NavWorld, WorldConfig};
 use serde::Serialize;
 
 /// `println!` that ignores a closed stdout (e.g. piped into `head`) instead of panicking.
@@ -89,7 +90,7 @@ struct HilArgs {
     /// reference for the bit-for-bit check.
     #[arg(long, default_value = "weights/itd3-compact-f32.itd3")]
     weights: PathBuf,
-    /// World file; the built-in world if omitted.
+    /// World file, or `default` / `generated` for a built-in world; `default` if omitted.
     #[arg(long)]
     world: Option<PathBuf>,
     /// Held-out episodes.
@@ -130,7 +131,7 @@ struct ShipArgs {
     /// Also ship the int8 file.
     #[arg(long)]
     int8: bool,
-    /// World file the run trained on; the built-in world if omitted.
+    /// World file the run trained on, or `default` / `generated`; `default` if omitted.
     #[arg(long)]
     world: Option<PathBuf>,
     /// Held-out test episodes for the recorded figures.
@@ -141,6 +142,15 @@ struct ShipArgs {
     dir: PathBuf,
 }
 
+/// How ITD3's intrinsic reward is normalised (docs/design.md §4).
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum IntrinsicNorm {
+    /// `M ← max(0.999 M, max e)`: the curiosity signal stays alive all run.
+    Decaying,
+    /// `M ← max(M, max e)`: the paper's running maximum.
+    RunningMax,
+}
+
 #[derive(Args, Clone)]
 struct TrainArgs {
     /// Algorithm: td3, itd3, itd3-no-intrinsic, itd3-no-mmd.
@@ -149,7 +159,8 @@ struct TrainArgs {
     /// Network widths: compact (64/64) or paper (256/256).
     #[arg(long, value_enum, default_value = "compact")]
     preset: PresetName,
-    /// World file (TOML or JSON); the built-in world if omitted.
+    /// World file (TOML or JSON), or `default` / `generated` for a built-in world; `default`
+    /// if omitted.
     #[arg(long)]
     world: Option<PathBuf>,
     /// Environment steps to train for (the default fits in about 15 minutes on 2 cores).
@@ -171,6 +182,14 @@ struct TrainArgs {
     /// Held-out episodes of the final evaluation.
     #[arg(long, default_value_t = 1000, value_parser = count)]
     final_episodes: usize,
+    /// Normaliser of ITD3's intrinsic reward: `decaying` (ours: the maximum forgets with a
+    /// half-life of ~700 updates) or `running-max` (the paper's words read literally).
+    #[arg(long, value_enum, default_value = "decaying")]
+    intrinsic_norm: IntrinsicNorm,
+    /// Share of training episodes in procedural rooms (0: the world's own room only, as in the
+    /// paper).
+    #[arg(long, default_value_t = 0.5)]
+    generated_share: f32,
     /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
     /// an existing run directory is never overwritten.
     #[arg(long)]
@@ -208,7 +227,7 @@ struct EvalArgs {
     /// Weight file to evaluate.
     #[arg(long)]
     weights: PathBuf,
-    /// World file; the built-in world if omitted.
+    /// World file, or `default` / `generated` for a built-in world; `default` if omitted.
     #[arg(long)]
     world: Option<PathBuf>,
     /// Held-out episodes.
@@ -220,6 +239,13 @@ struct EvalArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
+    /// Also write a picture of each failed episode and a table of their causes
+    /// (`causes.csv`) into this directory.
+    #[arg(long)]
+    failures: Option<PathBuf>,
+    /// With --failures: draw at most this many episodes.
+    #[arg(long, default_value_t = 200, requires = "failures")]
+    pictures: usize,
 }
 
 #[derive(Args)]
@@ -246,7 +272,7 @@ struct CompareArgs {
     /// Network widths.
     #[arg(long, value_enum, default_value = "compact")]
     preset: PresetName,
-    /// World file; the built-in world if omitted.
+    /// World file, or `default` / `generated` for a built-in world; `default` if omitted.
     #[arg(long)]
     world: Option<PathBuf>,
     /// Environment steps per run.
@@ -307,10 +333,13 @@ fn count(s: &str) -> Result<usize, String> {
     }
 }
 
+/// A world file, or a built-in world by name (`default`, `generated`); the default world if
+/// none is given.
 fn load_world(path: &Option<PathBuf>) -> Result<WorldConfig, RunError> {
-    Ok(match path {
-        Some(p) => WorldConfig::from_path(p)?,
-        None => WorldConfig::default(),
+    Ok(match path.as_ref().map(|p| (p, p.to_str())) {
+        None | Some((_, Some("default"))) => WorldConfig::default(),
+        Some((_, Some("generated"))) => WorldConfig::generated(),
+        Some((p, _)) => WorldConfig::from_path(p)?,
     })
 }
 
@@ -377,6 +406,14 @@ fn train(args: TrainArgs) -> Result<(RunDir, EvalReport), RunError> {
                     cfg.train.seed = args.seed;
                     cfg.train.eval_every = args.eval_every;
                     cfg.train.eval_episodes = args.eval_episodes;
+                    cfg.agent.intrinsic_max_decay = match args.intrinsic_norm {
+                        IntrinsicNorm::Decaying => itd3_train::itd3::DECAYING_MAX,
+                        IntrinsicNorm::RunningMax => 1.0,
+                    };
+                    cfg.train_generator = (args.generated_share > 0.0).then_some(GeneratorConfig {
+                        share: args.generated_share,
+                        ..GeneratorConfig::default()
+                    });
                     cfg
                 }
             };
@@ -419,7 +456,7 @@ fn run_training(
     checkpoint: Option<Checkpoint>,
     quiet: bool,
 ) -> Result<EvalReport, RunError> {
-    let world = NavWorld::new(cfg.world.clone())?;
+    let world = NavWorld::new(cfg.training_world())?;
     let mut agent = AnyAgent::new(cfg, obs_dim(&cfg.world));
     let (replay, state, mut best) = match checkpoint {
         Some(ck) => {
@@ -607,6 +644,32 @@ fn steps_str(s: Option<f64>) -> String {
     s.map(|v| format!("{v:.1}")).unwrap_or_else(|| "–".into())
 }
 
+/// `eval --failures`: the evaluation with a picture per failed episode and the causes table.
+fn evaluate_failures_file(
+    bytes: &[u8],
+    world: &WorldConfig,
+    args: &EvalArgs,
+    dir: &Path,
+) -> Result<FailureReport, RunError> {
+    std::fs::create_dir_all(dir).map_err(|source| RunError::Io {
+        what: "cannot create failures directory",
+        path: dir.display().to_string(),
+        source,
+    })?;
+    let mut env = NavWorld::new(world.clone())?;
+    let mut policy = RuntimePolicy::load(bytes, env.obs_spec())?;
+    let set = EpisodeSet::Test(args.seed);
+    evaluate_failures(
+        &mut policy,
+        &mut env,
+        args.episodes,
+        set,
+        dir,
+        args.pictures,
+    )
+    .map_err(|e| RunError::Run(e.to_string()))
+}
+
 fn eval(args: EvalArgs) -> Result<(), RunError> {
     let world = load_world(&args.world)?;
     let bytes = std::fs::read(&args.weights).map_err(|source| RunError::Io {
@@ -614,7 +677,14 @@ fn eval(args: EvalArgs) -> Result<(), RunError> {
         path: args.weights.display().to_string(),
         source,
     })?;
-    let r = evaluate_file(&bytes, &world, args.episodes, args.seed)?;
+    let r = match &args.failures {
+        None => evaluate_file(&bytes, &world, args.episodes, args.seed)?,
+        Some(dir) => {
+            let report = evaluate_failures_file(&bytes, &world, &args, dir)?;
+            out!("{}", report.table_text().trim_end());
+            report.eval
+        }
+    };
     if args.json {
         out!(
             "{}",

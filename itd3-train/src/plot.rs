@@ -16,7 +16,7 @@ const FONT_PATHS: [&str; 3] = [
 ];
 
 /// Registers a system font for plotters once; false if none was found.
-fn font_available() -> bool {
+pub(crate) fn font_available() -> bool {
     static FOUND: OnceLock<bool> = OnceLock::new();
     *FOUND.get_or_init(|| {
         for p in FONT_PATHS {

@@ -32,6 +32,11 @@ pub struct EpisodeTrace {
     pub goal: Point2<f32>,
     /// How the episode ended ([`Outcome::Running`] if cut short by the caller).
     pub outcome: Outcome,
+    /// End points of the last LiDAR scan's rays, drawn as a fan from the final pose (empty:
+    /// not drawn).
+    pub scan: Vec<Point2<f32>>,
+    /// A line of text over the panel (drawn when a system font is available).
+    pub caption: String,
 }
 
 /// Why a picture could not be written.
@@ -42,18 +47,30 @@ pub struct RenderError {
     message: String,
 }
 
+impl RenderError {
+    /// An error drawing or writing `path`.
+    pub fn new(path: &Path, message: String) -> Self {
+        Self {
+            path: path.display().to_string(),
+            message,
+        }
+    }
+}
+
 impl EpisodeTrace {
     /// Starts a trace at the world's current (freshly reset) state.
     pub fn begin(world: &NavWorld) -> Self {
         let cfg = world.config();
         Self {
-            room: (cfg.room.width, cfg.room.height),
+            room: (world.room().width, world.room().height),
             walls: world.walls().to_vec(),
             obstacles: world.obstacles().to_vec(),
             robot_radius: cfg.robot.radius,
             path: vec![world.pose().position],
             goal: world.goal(),
             outcome: Outcome::Running,
+            scan: Vec::new(),
+            caption: String::new(),
         }
     }
 
@@ -122,6 +139,20 @@ fn draw_on<DB: DrawingBackend>(
             .build_cartesian_2d(0f32..w, 0f32..h)
             .map_err(e)?;
         let px = |m: f32| (m * PX_PER_M).round().max(1.0) as i32;
+        if let Some(end) = t.path.last().filter(|_| !t.scan.is_empty()) {
+            chart
+                .draw_series(t.scan.iter().map(|q| {
+                    PathElement::new(vec![(end.x, end.y), (q.x, q.y)], RGBColor(250, 190, 190))
+                }))
+                .map_err(e)?;
+            chart
+                .draw_series(
+                    t.scan
+                        .iter()
+                        .map(|q| Circle::new((q.x, q.y), 1, RGBColor(220, 40, 40).filled())),
+                )
+                .map_err(e)?;
+        }
         chart
             .draw_series(t.obstacles.iter().map(|o| {
                 Circle::new(
@@ -161,6 +192,14 @@ fn draw_on<DB: DrawingBackend>(
                 RGBColor(0, 140, 60).stroke_width(3),
             )])
             .map_err(e)?;
+        if !t.caption.is_empty() && crate::plot::font_available() {
+            area.draw_text(
+                &t.caption,
+                &("sans-serif", 16).into_text_style(&area),
+                (4, 4),
+            )
+            .map_err(e)?;
+        }
     }
     root.present().map_err(e)?;
     Ok(())

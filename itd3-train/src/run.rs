@@ -27,7 +27,7 @@ use crate::replay::{Batch, ReplayBuffer};
 use crate::seeds::EpisodeSet;
 use crate::td3::{AgentState, Td3};
 use crate::train::{LoopState, MetricsRow, TrainConfig};
-use crate::world::{NavWorld, WorldConfig, WorldError};
+use crate::world::{GeneratorConfig, NavWorld, WorldConfig, WorldError};
 
 /// Which algorithm (and ablation) a run trains.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -72,8 +72,13 @@ pub struct RunConfig {
     pub train: TrainConfig,
     /// Hyper-parameters (TD3 uses its `td3` part).
     pub agent: Itd3Config,
-    /// The world, written out in full.
+    /// The world the run validates and tests on, written out in full.
     pub world: WorldConfig,
+    /// Procedural rooms mixed into the training episodes (and the validation episodes that
+    /// pick the kept policy): `share` of them are generated rooms, the rest the world's own.
+    /// Absent: train on the world alone, as the paper does.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub train_generator: Option<GeneratorConfig>,
 }
 
 /// A serialisable preset name.
@@ -105,6 +110,8 @@ impl RunConfig {
         agent.latent = p.latent();
         // every navigation policy gets the same saturation penalty (see Td3Config)
         agent.td3.saturation_penalty = 0.1;
+        // our intrinsic normaliser (docs/design.md §4); 1.0 is the paper's literal reading
+        agent.intrinsic_max_decay = crate::itd3::DECAYING_MAX;
         match algo {
             Algo::Itd3NoIntrinsic => agent.beta = 0.0,
             Algo::Itd3NoMmd => agent.lambda = 0.0,
@@ -118,6 +125,10 @@ impl RunConfig {
             train: TrainConfig::default(),
             agent,
             world,
+            train_generator: Some(GeneratorConfig {
+                share: 0.5,
+                ..GeneratorConfig::default()
+            }),
         }
     }
 }
@@ -160,6 +171,12 @@ impl RunConfig {
             ("agent.encoder_lr", self.agent.encoder_lr, 0.0, false),
             ("agent.beta", self.agent.beta, 0.0, true),
             ("agent.lambda", self.agent.lambda, 0.0, true),
+            (
+                "agent.intrinsic_max_decay",
+                self.agent.intrinsic_max_decay,
+                0.0,
+                false,
+            ),
         ];
         for (field, v, lo, inclusive) in reals {
             if !v.is_finite() || v < lo || (!inclusive && v == lo) {
@@ -171,6 +188,12 @@ impl RunConfig {
             return bad(
                 "agent.td3.gamma",
                 format!("must be below 1, got {}", self.agent.td3.gamma),
+            );
+        }
+        if self.agent.intrinsic_max_decay > 1.0 {
+            return bad(
+                "agent.intrinsic_max_decay",
+                format!("must be at most 1, got {}", self.agent.intrinsic_max_decay),
             );
         }
         if self.agent.td3.tau > 1.0 {
@@ -237,7 +260,20 @@ impl RunConfig {
             );
         }
         self.world.validate()?;
+        if let Some(g) = &self.train_generator {
+            g.validate()?;
+        }
         Ok(())
+    }
+
+    /// The world training episodes are drawn from: [`Self::world`] with
+    /// [`Self::train_generator`]'s rooms mixed in.
+    pub fn training_world(&self) -> WorldConfig {
+        let mut w = self.world.clone();
+        if self.train_generator.is_some() {
+            w.generator = self.train_generator;
+        }
+        w
     }
 }
 

@@ -7,6 +7,7 @@ use itd3_core::{ActionBounds, ObsSpec};
 use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
+use super::generator::{GeneratorConfig, Layout};
 use super::shapes::{Circle, Segment};
 
 /// A walled rectangular room with its lower-left corner at the origin.
@@ -64,14 +65,30 @@ pub struct RobotConfig {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SensorConfig {
-    /// Beams over 360°, one per observation bin.
+    /// Observation bins over 360° (the model's LiDAR input): each takes the nearest return
+    /// of its sector (`itd3_core::ObsSpec::bin_scan`, as on the robot).
     pub beams: usize,
+    /// Returns per turn, evenly spaced from straight ahead counter-clockwise, like a 2D LiDAR
+    /// (default 360). `rays = beams` is one ray per bin at its centre, the old sensor.
+    #[serde(default = "default_rays")]
+    pub rays: usize,
     /// Range (m).
     pub max_range: f32,
     /// Standard deviation of additive Gaussian range noise (m); 0 for none.
     pub noise_std: f32,
+    /// Probability that a return is invalid (reads NaN, as a LiDAR reports a missed echo);
+    /// default 0.
+    #[serde(default)]
+    pub dropout: f32,
     /// Goal distances are divided by this (m) and clipped to 1 in the observation.
     pub goal_distance_scale: f32,
+}
+
+/// Returns per turn of the simulated LiDAR unless a world file says otherwise.
+pub const DEFAULT_RAYS: usize = 360;
+
+fn default_rays() -> usize {
+    DEFAULT_RAYS
 }
 
 /// Episode limits.
@@ -139,6 +156,10 @@ pub struct WorldConfig {
     pub episode: EpisodeConfig,
     /// Reward weights.
     pub reward: RewardConfig,
+    /// Procedural rooms: with probability `generator.share` an episode's room is generated
+    /// instead of the one above (absent: never).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generator: Option<GeneratorConfig>,
 }
 
 /// Why a world description was refused.
@@ -243,8 +264,10 @@ impl Default for WorldConfig {
             },
             sensor: SensorConfig {
                 beams: 24,
+                rays: DEFAULT_RAYS,
                 max_range: 3.5,
                 noise_std: 0.0,
+                dropout: 0.0,
                 goal_distance_scale: 15.0,
             },
             episode: EpisodeConfig {
@@ -261,6 +284,7 @@ impl Default for WorldConfig {
                 turn: 0.05,
                 step: 0.1,
             },
+            generator: None,
         }
     }
 }
@@ -307,6 +331,34 @@ impl WorldConfig {
                 max_linear: self.robot.max_linear,
                 max_angular: self.robot.max_angular,
             },
+        }
+    }
+
+    /// The built-in generated world (`--world generated`): every episode a new procedural room
+    /// ([`GeneratorConfig::default`]) with the default world's robot, sensor, episode limits and
+    /// reward.
+    pub fn generated() -> Self {
+        Self {
+            name: "generated".into(),
+            walls: Vec::new(),
+            obstacles: ObstacleRule {
+                count: 0,
+                ..Self::default().obstacles
+            },
+            generator: Some(GeneratorConfig::default()),
+            ..Self::default()
+        }
+    }
+
+    /// The file's own room as a layout.
+    pub fn layout(&self) -> Layout {
+        Layout {
+            room: self.room,
+            walls: self.all_walls(),
+            fixed: self.fixed_obstacles.clone(),
+            obstacles: self.obstacles,
+            start: self.start,
+            goal: self.goal,
         }
     }
 
@@ -403,8 +455,22 @@ impl WorldConfig {
                 format!("must be 1..=1024, got {}", self.sensor.beams),
             ));
         }
+        let (beams, rays) = (self.sensor.beams, self.sensor.rays);
+        if rays < beams || rays > 4096 {
+            return Err(invalid(
+                "sensor.rays",
+                format!("must be between sensor.beams ({beams}) and 4096, got {rays}"),
+            ));
+        }
         check("sensor.max_range", self.sensor.max_range, 0.0, false)?;
         check("sensor.noise_std", self.sensor.noise_std, 0.0, true)?;
+        let dropout = self.sensor.dropout;
+        if !(0.0..1.0).contains(&dropout) {
+            return Err(invalid(
+                "sensor.dropout",
+                format!("must be in [0, 1), got {dropout}"),
+            ));
+        }
         check(
             "sensor.goal_distance_scale",
             self.sensor.goal_distance_scale,
@@ -439,6 +505,9 @@ impl WorldConfig {
             if !v.is_finite() {
                 return Err(invalid(field, format!("must be finite, got {v}")));
             }
+        }
+        if let Some(g) = &self.generator {
+            g.validate()?;
         }
         let walls = self.all_walls();
         for (field, region) in [("start", &self.start), ("goal", &self.goal)] {

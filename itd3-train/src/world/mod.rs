@@ -2,12 +2,18 @@
 //! with internal walls and random circular obstacles (docs/design.md §1).
 
 mod config;
+mod generator;
+mod lidar;
+mod reach;
 mod shapes;
 
 pub use config::{
     EpisodeConfig, ObstacleRule, Region, RewardConfig, RobotConfig, Room, SensorConfig,
-    WorldConfig, WorldError,
+    WorldConfig, WorldError, DEFAULT_RAYS,
 };
+pub use generator::{GeneratorConfig, Layout};
+pub use lidar::Lidar;
+pub use reach::ReachGrid;
 pub use shapes::{Circle, Segment};
 
 use std::f32::consts::PI;
@@ -29,6 +35,9 @@ const GOAL_CLEARANCE: f32 = 0.1;
 const LAYOUT_TRIES: usize = 64;
 /// Samples per start or goal draw.
 const POINT_TRIES: usize = 1000;
+/// Clearance (m) beyond the robot's radius that the reachability grid's cells need (more than
+/// half the grid's 0.1 m cell, see [`ReachGrid::flood`]).
+const REACH_MARGIN: f32 = 0.06;
 
 /// Unicycle kinematics integrated exactly over `dt` (an arc for `ω ≠ 0`).
 pub fn integrate(pose: Pose2, linear: f32, angular: f32, dt: f32) -> Pose2 {
@@ -52,13 +61,15 @@ pub fn integrate(pose: Pose2, linear: f32, angular: f32, dt: f32) -> Pose2 {
 pub struct NavWorld {
     config: WorldConfig,
     obs_spec: ObsSpec,
-    /// Room walls then internal walls.
-    walls: Vec<Segment>,
+    /// The file's own room, walls and obstacle rule.
+    base: Layout,
+    /// This episode's room: the file's, or a generated one.
+    layout: Layout,
     /// Fixed obstacles then this episode's random ones.
     obstacles: Vec<Circle>,
-    /// Beam directions in the robot frame, one per observation bin.
-    beam_dirs: Vec<Vector2<f32>>,
-    /// Raw ranges of the latest scan (m).
+    /// The LiDAR: `sensor.rays` returns per turn.
+    lidar: Lidar,
+    /// Raw ranges of the latest scan (m), one per ray.
     ranges: Vec<f32>,
     pose: Pose2,
     goal: Point2<f32>,
@@ -87,17 +98,14 @@ impl NavWorld {
     pub fn new(config: WorldConfig) -> Result<Self, WorldError> {
         config.validate()?;
         let obs_spec = config.obs_spec();
-        let beam_dirs = (0..obs_spec.beams)
-            .map(|i| {
-                let a = obs_spec.bin_bearing(i);
-                Vector2::new(a.cos(), a.sin())
-            })
-            .collect();
+        let rays = config.sensor.rays;
+        let base = config.layout();
         Ok(Self {
-            walls: config.all_walls(),
-            obstacles: config.fixed_obstacles.clone(),
-            ranges: vec![0.0; obs_spec.beams],
-            beam_dirs,
+            obstacles: base.fixed.clone(),
+            layout: base.clone(),
+            base,
+            ranges: vec![0.0; rays],
+            lidar: Lidar::new(rays),
             obs_spec,
             pose: Pose2::new(0.0, 0.0, 0.0),
             goal: Point2::new(0.0, 0.0),
@@ -135,9 +143,14 @@ impl NavWorld {
         self.goal
     }
 
-    /// Every wall, the room's included.
+    /// This episode's room.
+    pub fn room(&self) -> Room {
+        self.layout.room
+    }
+
+    /// This episode's walls, the room's included.
     pub fn walls(&self) -> &[Segment] {
-        &self.walls
+        &self.layout.walls
     }
 
     /// This episode's obstacles (fixed and random).
@@ -145,7 +158,7 @@ impl NavWorld {
         &self.obstacles
     }
 
-    /// Raw ranges of the latest scan, one per beam (m).
+    /// Raw ranges of the latest scan, one per ray (m).
     pub fn ranges(&self) -> &[f32] {
         &self.ranges
     }
@@ -156,7 +169,7 @@ impl NavWorld {
         LidarScan {
             ranges: &self.ranges,
             angle_min: 0.0,
-            angle_increment: 2.0 * PI / self.obs_spec.beams as f32,
+            angle_increment: self.lidar.increment(),
         }
     }
 
@@ -183,15 +196,14 @@ impl NavWorld {
     /// Replaces this episode's random obstacles (tests, scripted scenes).
     pub fn set_obstacles(&mut self, obstacles: &[Circle]) {
         self.obstacles.clear();
-        self.obstacles
-            .extend_from_slice(&self.config.fixed_obstacles);
+        self.obstacles.extend_from_slice(&self.layout.fixed);
         self.obstacles.extend_from_slice(obstacles);
     }
 
     /// Distance along a world-frame unit ray to the nearest shape (∞ if none).
     pub fn cast(&self, origin: Point2<f32>, dir: Vector2<f32>) -> f32 {
         let mut best = f32::INFINITY;
-        for w in &self.walls {
+        for w in &self.layout.walls {
             if let Some(t) = w.ray_hit(origin, dir) {
                 best = best.min(t);
             }
@@ -206,7 +218,7 @@ impl NavWorld {
 
     /// Distance from a point to the nearest wall or obstacle surface.
     pub fn clearance(&self, p: Point2<f32>) -> f32 {
-        let w = self.walls.iter().map(|s| s.distance_to(p));
+        let w = self.layout.walls.iter().map(|s| s.distance_to(p));
         let c = self.obstacles.iter().map(|c| c.distance_to(p));
         w.chain(c).fold(f32::INFINITY, f32::min)
     }
@@ -216,24 +228,37 @@ impl NavWorld {
         self.clearance(p) <= self.config.robot.radius
     }
 
-    /// Casts every beam from the current pose, adds noise, and writes the observation.
+    /// How far the LiDAR looks for surfaces (m): its range, plus room for noise to pull a
+    /// farther return into it (5 σ). Beyond it a ray returns `+∞`, "nothing in range".
+    fn reach(&self) -> f32 {
+        self.config.sensor.max_range + 5.0 * self.config.sensor.noise_std + 1e-3
+    }
+
+    /// Casts every ray from the current pose, adds noise and dropouts, and writes the
+    /// observation through `bin_scan`, as a robot's controller builds it.
     fn observe(&mut self, obs: &mut [f32]) {
-        let (s, c) = self.pose.heading.sin_cos();
-        let origin = self.pose.position;
-        let noise = self.config.sensor.noise_std;
-        // The noise of each scan has its own stream, (episode, step), so an episode continued
-        // from a checkpoint sees the same noise.
-        let mut rng = (noise > 0.0).then(|| {
-            StdRng::seed_from_u64(crate::seeds::derive(self.episode_seed, self.steps as u64))
-        });
-        for (k, d) in self.beam_dirs.iter().enumerate() {
-            let dir = Vector2::new(c * d.x - s * d.y, s * d.x + c * d.y);
-            let mut r = self.cast(origin, dir);
-            if let Some(rng) = rng.as_mut().filter(|_| r.is_finite()) {
-                let n: f32 = StandardNormal.sample(rng);
-                r += noise * n;
+        let reach = self.reach();
+        self.lidar.cast(
+            self.pose,
+            &self.layout.walls,
+            &self.obstacles,
+            reach,
+            &mut self.ranges,
+        );
+        let sensor = self.config.sensor;
+        if sensor.noise_std > 0.0 || sensor.dropout > 0.0 {
+            // The noise of each scan has its own stream, (episode, step), so an episode
+            // continued from a checkpoint sees the same noise.
+            let seed = crate::seeds::derive(self.episode_seed, self.steps as u64);
+            let mut rng = StdRng::seed_from_u64(seed);
+            for r in &mut self.ranges {
+                if sensor.dropout > 0.0 && rng.random::<f32>() < sensor.dropout {
+                    *r = f32::NAN;
+                } else if sensor.noise_std > 0.0 && r.is_finite() {
+                    let n: f32 = StandardNormal.sample(&mut rng);
+                    *r += sensor.noise_std * n;
+                }
             }
-            self.ranges[k] = r;
         }
         self.obs_spec
             .observe(&self.scan(), &self.pose, self.goal, self.prev_action, obs)
@@ -262,25 +287,25 @@ impl NavWorld {
         None
     }
 
-    /// Draws obstacles, start and goal; false if this attempt found no valid layout. A
-    /// `relaxed` attempt places no random obstacles and drops the extra clearances and the
-    /// minimum goal distance, down to what [`WorldConfig::validate`] guarantees exists.
+    /// Draws obstacles, start and goal; false if this attempt found no valid layout. The goal
+    /// must be reachable from the start ([`ReachGrid`]). A `relaxed` attempt places no random
+    /// obstacles and drops the extra clearances and the minimum goal distance, down to what
+    /// [`WorldConfig::validate`] guarantees exists.
     fn try_layout(&mut self, relaxed: bool) -> bool {
-        let with_obstacles = !relaxed;
-        let cfg = &self.config;
-        let rule = cfg.obstacles;
+        let rule = self.layout.obstacles;
         self.obstacles.clear();
-        self.obstacles.extend_from_slice(&cfg.fixed_obstacles);
+        self.obstacles.extend_from_slice(&self.layout.fixed);
         let room = Region {
             min: [0.0, 0.0],
-            max: [cfg.room.width, cfg.room.height],
+            max: [self.layout.room.width, self.layout.room.height],
         };
-        if with_obstacles {
+        if !relaxed {
             for _ in 0..rule.count {
                 for _ in 0..200 {
                     let r = self.rng.random_range(rule.radius_min..=rule.radius_max);
                     let p = Self::sample_in(&mut self.rng, &room);
                     let gap_walls = self
+                        .layout
                         .walls
                         .iter()
                         .all(|w| w.distance_to(p) >= r + rule.clearance);
@@ -298,22 +323,28 @@ impl NavWorld {
                 }
             }
         }
-        let body = cfg.robot.radius;
-        let (start_region, goal_region) = (cfg.start, cfg.goal);
+        let body = self.config.robot.radius;
+        let (start_region, goal_region) = (self.layout.start, self.layout.goal);
         let (start_gap, goal_gap, min_goal) = if relaxed {
             (config::REGION_CLEARANCE, config::REGION_CLEARANCE, 0.0)
         } else {
             (
                 START_CLEARANCE,
                 GOAL_CLEARANCE,
-                cfg.episode.min_goal_distance,
+                self.config.episode.min_goal_distance,
             )
         };
         let Some(start) = self.draw_free(&start_region, body + start_gap, |_| true) else {
             return false;
         };
+        let grid = ReachGrid::flood(
+            &self.layout.room,
+            |p| self.clearance(p),
+            body + REACH_MARGIN,
+            start,
+        );
         let Some(goal) = self.draw_free(&goal_region, body + goal_gap, |p| {
-            (p - start).norm() >= min_goal
+            (p - start).norm() >= min_goal && grid.reaches(p)
         }) else {
             return false;
         };
@@ -336,6 +367,12 @@ impl Env for NavWorld {
     fn reset(&mut self, seed: u64, obs: &mut [f32]) {
         self.episode_seed = seed;
         self.rng = StdRng::seed_from_u64(seed);
+        self.layout = match self.config.generator {
+            Some(g) if self.rng.random::<f32>() < g.share => {
+                g.generate(&mut self.rng, self.config.robot.radius)
+            }
+            _ => self.base.clone(),
+        };
         // A validated world always has free space, so the relaxed attempts succeed unless the
         // free space is a sliver the sampler keeps missing; then the previous episode's start
         // and goal are kept (try_layout only sets them on success).
@@ -397,6 +434,7 @@ impl NavWorld {
         } else if distance <= self.config.episode.goal_tolerance {
             (rw.goal, Outcome::Goal)
         } else {
+            // the nearest valid return (a dropped one is NaN, which `min` skips)
             let nearest = self.ranges.iter().fold(f32::INFINITY, |m, r| m.min(*r));
             let clearance = nearest - robot.radius;
             let r = rw.progress * (self.prev_distance - distance)

@@ -359,3 +359,59 @@ fn parse_errors_name_the_file_and_field() {
     assert!(e.contains("`robot.radius`"), "{e}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_thin_post_between_two_bin_centres_shows_in_the_binned_scan() {
+    // A 3 cm post 2 m away at bearing 5°: between the centres of bin 0 (0°) and bin 1 (15°),
+    // inside bin 0's sector [-7.5°, 7.5°). Everything else is beyond the 3.5 m range.
+    let post = Circle {
+        center: Point2::new(
+            5.0 + 2.0 * 5f32.to_radians().cos(),
+            5.0 + 2.0 * 5f32.to_radians().sin(),
+        ),
+        radius: 0.03,
+    };
+    let pose = Pose2::new(5.0, 5.0, 0.0);
+    let goal = Point2::new(9.0, 9.0);
+    // The dense LiDAR (the default, 360 rays): ray 5 passes through the post's centre, so
+    // bin 0 holds 2 − 0.03 m; every other bin sees nothing in range.
+    let mut w = NavWorld::new(empty_room()).unwrap();
+    assert_eq!(w.ranges().len(), 360);
+    w.set_obstacles(&[post]);
+    let mut obs = buf(&w);
+    w.set_scene(pose, goal, &mut obs);
+    assert!((obs[0] - 1.97 / 3.5).abs() < 1e-5, "bin 0 reads {}", obs[0]);
+    assert!(obs[1..24].iter().all(|&b| b == 1.0), "{:?}", &obs[..24]);
+    // The robot's own binning of the same returns gives the same bins.
+    let mut bins = [0.0; 24];
+    w.obs_spec().bin_scan(&w.scan(), &mut bins).unwrap();
+    assert_eq!(&bins[..], &obs[..24]);
+    // One ray per bin centre (`rays = beams`, the old sensor) misses the post entirely.
+    let mut sparse = empty_room();
+    sparse.sensor.rays = 24;
+    let mut w = NavWorld::new(sparse).unwrap();
+    w.set_obstacles(&[post]);
+    w.set_scene(pose, goal, &mut obs);
+    assert_eq!(obs[0], 1.0);
+}
+
+#[test]
+fn dropout_returns_read_as_invalid_and_the_rest_are_kept() {
+    let mut c = empty_room();
+    c.sensor.dropout = 0.3;
+    let mut w = NavWorld::new(c).unwrap();
+    let mut obs = buf(&w);
+    w.reset(11, &mut obs);
+    let dropped = w.ranges().iter().filter(|r| r.is_nan()).count();
+    assert!((60..160).contains(&dropped), "{dropped} of 360 dropped");
+    assert!(obs.iter().all(|v| v.is_finite()));
+    // a sensor config outside [0, 1) is refused by name
+    let mut bad = empty_room();
+    bad.sensor.dropout = 1.0;
+    let err = NavWorld::new(bad).unwrap_err().to_string();
+    assert!(err.contains("sensor.dropout"), "{err}");
+    let mut bad = empty_room();
+    bad.sensor.rays = 12;
+    let err = NavWorld::new(bad).unwrap_err().to_string();
+    assert!(err.contains("sensor.rays"), "{err}");
+}

@@ -1,0 +1,370 @@
+//! Why episodes fail: each failed episode gets a cause and a picture (the room, the path, the
+//! last LiDAR scan), and the causes are counted — the tool for finding the next thing to fix.
+//!
+//! Causes, decided from the final state:
+//! - a collision is **clipped while turning** when the robot was turning hard (`|angular
+//!   action| > 0.3`) and what it touched lies more than 60° off its heading (a side swipe);
+//!   otherwise it is named by what was hit: a **wall face**, a **wall end** (within 5 cm of an
+//!   end that no other wall continues), a **thin post** (radius below 6 cm) or an **obstacle**;
+//! - a timeout is **standing** when the robot covered under 0.5 m in its last 100 steps,
+//!   **circling** when it moved but ended within 1 m of where it was 100 steps before, and
+//!   **wandering** otherwise.
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::Path;
+
+use nalgebra::{Point2, Vector2};
+use serde::Serialize;
+
+use crate::agent::Policy;
+use crate::env::Outcome;
+use crate::eval::{evaluate, EvalReport};
+use crate::render::{draw_episodes, EpisodeTrace, RenderError};
+use crate::seeds::EpisodeSet;
+use crate::world::NavWorld;
+
+/// Why an episode failed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Cause {
+    /// Drove into the face of a wall.
+    WallFace,
+    /// Drove into the free end of a wall.
+    WallEnd,
+    /// Hit a circular obstacle of 6 cm radius or more.
+    Obstacle,
+    /// Hit a thin post (a chair or table leg).
+    ThinPost,
+    /// Swiped something with its side while turning hard.
+    ClippedTurning,
+    /// Timed out having nearly stopped.
+    Standing,
+    /// Timed out moving in circles on the spot.
+    Circling,
+    /// Timed out while still moving about.
+    Wandering,
+}
+
+impl Cause {
+    /// Every cause, in table order.
+    pub const ALL: [Cause; 8] = [
+        Cause::WallFace,
+        Cause::WallEnd,
+        Cause::Obstacle,
+        Cause::ThinPost,
+        Cause::ClippedTurning,
+        Cause::Standing,
+        Cause::Circling,
+        Cause::Wandering,
+    ];
+
+    /// The cause's name in tables and file names.
+    pub fn name(self) -> &'static str {
+        match self {
+            Cause::WallFace => "wall-face",
+            Cause::WallEnd => "wall-end",
+            Cause::Obstacle => "obstacle",
+            Cause::ThinPost => "thin-post",
+            Cause::ClippedTurning => "clipped-turning",
+            Cause::Standing => "standing",
+            Cause::Circling => "circling",
+            Cause::Wandering => "wandering",
+        }
+    }
+
+    /// True for the collision causes.
+    pub fn is_collision(self) -> bool {
+        !matches!(self, Cause::Standing | Cause::Circling | Cause::Wandering)
+    }
+}
+
+impl fmt::Display for Cause {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Angular action above which a robot counts as turning hard.
+const HARD_TURN: f32 = 0.3;
+/// Contact bearing (rad) beyond which a hit is on the robot's side.
+const SIDE_BEARING: f32 = std::f32::consts::FRAC_PI_3;
+/// Radius (m) below which an obstacle is a thin post.
+const THIN_POST: f32 = 0.06;
+/// Steps a timeout looks back over.
+const TIMEOUT_WINDOW: usize = 100;
+
+/// Names the collision of a robot at `world`'s current (colliding) pose.
+pub fn collision_cause(world: &NavWorld) -> Cause {
+    let pose = world.pose();
+    let p = pose.position;
+    // the nearest surface point and what it belongs to
+    let mut best = (f32::INFINITY, p, Cause::WallFace);
+    let walls = world.walls();
+    for (i, w) in walls.iter().enumerate() {
+        let e = w.to - w.from;
+        let s = if e.norm_squared() > 0.0 {
+            ((p - w.from).dot(&e) / e.norm_squared()).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let c = w.from + e * s;
+        let d = (p - c).norm();
+        if d < best.0 {
+            let free_end = |end: Point2<f32>| {
+                (end - c).norm() < 0.05
+                    && walls
+                        .iter()
+                        .enumerate()
+                        .all(|(j, o)| j == i || o.distance_to(end) > 1e-3)
+            };
+            let kind = if free_end(w.from) || free_end(w.to) {
+                Cause::WallEnd
+            } else {
+                Cause::WallFace
+            };
+            best = (d, c, kind);
+        }
+    }
+    for o in world.obstacles() {
+        let d = o.distance_to(p);
+        if d < best.0 {
+            let dir = (p - o.center).try_normalize(1e-9).unwrap_or(Vector2::x());
+            let kind = if o.radius < THIN_POST {
+                Cause::ThinPost
+            } else {
+                Cause::Obstacle
+            };
+            best = (d, o.center + dir * o.radius, kind);
+        }
+    }
+    let (_, contact, kind) = best;
+    let to_contact = contact - p;
+    let bearing = itd3_core::geometry::wrap_angle(to_contact.y.atan2(to_contact.x) - pose.heading);
+    if world.prev_action()[1].abs() > HARD_TURN && bearing.abs() > SIDE_BEARING {
+        Cause::ClippedTurning
+    } else {
+        kind
+    }
+}
+
+/// Names a timeout from the robot's path (start first).
+pub fn timeout_cause(path: &[Point2<f32>]) -> Cause {
+    let tail = &path[path.len().saturating_sub(TIMEOUT_WINDOW + 1)..];
+    let travelled: f32 = tail.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+    let net = match (tail.first(), tail.last()) {
+        (Some(a), Some(b)) => (b - a).norm(),
+        _ => 0.0,
+    };
+    if travelled < 0.5 {
+        Cause::Standing
+    } else if net < 1.0 {
+        Cause::Circling
+    } else {
+        Cause::Wandering
+    }
+}
+
+/// One failed episode.
+#[derive(Clone, Debug, Serialize)]
+pub struct Failure {
+    /// Index of the episode in the evaluated set.
+    pub episode: usize,
+    /// Why it failed.
+    pub cause: Cause,
+    /// Steps it lasted.
+    pub steps: usize,
+}
+
+/// The failures of an evaluation and their counts by cause.
+#[derive(Clone, Debug)]
+pub struct FailureReport {
+    /// The evaluation's rates.
+    pub eval: EvalReport,
+    /// Every failed episode, in order.
+    pub failures: Vec<Failure>,
+}
+
+impl FailureReport {
+    /// Failed episodes per cause (every cause listed, zeros included).
+    pub fn counts(&self) -> BTreeMap<Cause, usize> {
+        let mut m: BTreeMap<Cause, usize> = Cause::ALL.iter().map(|c| (*c, 0)).collect();
+        for f in &self.failures {
+            *m.entry(f.cause).or_default() += 1;
+        }
+        m
+    }
+
+    /// The table of causes as CSV: `cause,kind,episodes,share` (share of all episodes).
+    pub fn table_csv(&self) -> String {
+        let n = self.eval.episodes.max(1) as f64;
+        let mut s = String::from("cause,kind,episodes,share\n");
+        for (c, k) in self.counts() {
+            let kind = if c.is_collision() {
+                "collision"
+            } else {
+                "timeout"
+            };
+            s.push_str(&format!("{c},{kind},{k},{:.4}\n", k as f64 / n));
+        }
+        s
+    }
+
+    /// The table of causes as aligned text.
+    pub fn table_text(&self) -> String {
+        let n = self.eval.episodes.max(1) as f64;
+        let mut s = format!(
+            "{} failures in {} episodes\n",
+            self.failures.len(),
+            self.eval.episodes
+        );
+        for (c, k) in self.counts() {
+            s.push_str(&format!(
+                "  {:<16} {:>5}  {:>5.1} %\n",
+                c.name(),
+                k,
+                100.0 * k as f64 / n
+            ));
+        }
+        s
+    }
+}
+
+/// Evaluates `policy` on the first `episodes` of `set` and writes, into `dir`, a picture of
+/// each of the first `max_pictures` failures (`failure-<episode>-<cause>.png`) and the table of
+/// causes (`causes.csv`).
+pub fn evaluate_failures(
+    policy: &mut dyn Policy,
+    world: &mut NavWorld,
+    episodes: usize,
+    set: EpisodeSet,
+    dir: &Path,
+    max_pictures: usize,
+) -> Result<FailureReport, RenderError> {
+    let mut failures = Vec::new();
+    let mut trace: Option<(usize, EpisodeTrace)> = None;
+    let mut drawn = Ok(());
+    let eval = evaluate(policy, world, episodes, set, |k, w, outcome| {
+        // the first call of an episode comes right after its reset
+        if trace.as_ref().is_none_or(|(e, _)| *e != k) {
+            trace = Some((k, EpisodeTrace::begin(w)));
+            return;
+        }
+        let Some((_, t)) = trace.as_mut() else {
+            return;
+        };
+        t.record(w);
+        if matches!(outcome, Outcome::Collision | Outcome::Timeout) {
+            let cause = if outcome == Outcome::Collision {
+                collision_cause(w)
+            } else {
+                timeout_cause(&t.path)
+            };
+            let steps = t.path.len() - 1;
+            failures.push(Failure {
+                episode: k,
+                cause,
+                steps,
+            });
+            if failures.len() <= max_pictures && drawn.is_ok() {
+                t.outcome = outcome;
+                t.scan = scan_points(w);
+                t.caption = format!("episode {k}: {cause} after {steps} steps");
+                let file = dir.join(format!("failure-{k:04}-{cause}.png"));
+                drawn = draw_episodes(std::slice::from_ref(t), &file);
+            }
+        }
+    });
+    drawn?;
+    let report = FailureReport { eval, failures };
+    let csv = dir.join("causes.csv");
+    std::fs::write(&csv, report.table_csv()).map_err(|e| RenderError::new(&csv, e.to_string()))?;
+    Ok(report)
+}
+
+/// End points (world frame) of the latest scan's rays, each at its return or at the sensor's
+/// range when nothing was in range.
+pub fn scan_points(world: &NavWorld) -> Vec<Point2<f32>> {
+    let scan = world.scan();
+    let pose = world.pose();
+    let range = world.config().sensor.max_range;
+    scan.ranges
+        .iter()
+        .enumerate()
+        .map(|(k, &r)| {
+            let r = if r.is_finite() { r.min(range) } else { range };
+            let a = pose.heading + scan.angle_min + k as f32 * scan.angle_increment;
+            pose.position + Vector2::new(a.cos(), a.sin()) * r
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::Env;
+    use crate::world::{Circle, WorldConfig};
+    use itd3_core::Pose2;
+
+    fn empty() -> NavWorld {
+        let mut c = WorldConfig::default();
+        c.obstacles.count = 0;
+        NavWorld::new(c).unwrap()
+    }
+
+    /// Drives straight from `pose` until the episode ends; the world at that moment.
+    fn drive(mut w: NavWorld, pose: Pose2, turn: f32) -> NavWorld {
+        let mut obs = vec![0.0; w.obs_dim()];
+        w.set_scene(pose, Point2::new(9.5, 9.5), &mut obs);
+        for _ in 0..200 {
+            if w.step(&[1.0, turn], &mut obs).done() {
+                break;
+            }
+        }
+        w
+    }
+
+    #[test]
+    fn collisions_are_named_by_what_was_hit() {
+        // the default world's internal wall y = 3.3 runs from x = 2 to 6
+        let face = drive(
+            empty(),
+            Pose2::new(4.0, 1.5, std::f32::consts::FRAC_PI_2),
+            0.0,
+        );
+        assert_eq!(collision_cause(&face), Cause::WallFace);
+        let end = drive(empty(), Pose2::new(0.5, 3.3, 0.0), 0.0);
+        assert_eq!(collision_cause(&end), Cause::WallEnd);
+        let mut w = empty();
+        w.set_obstacles(&[Circle {
+            center: Point2::new(8.0, 1.0),
+            radius: 0.03,
+        }]);
+        let post = drive(w, Pose2::new(7.0, 1.0, 0.0), 0.0);
+        assert_eq!(collision_cause(&post), Cause::ThinPost);
+        // a room corner is two faces meeting, not a free end
+        let corner = drive(
+            empty(),
+            Pose2::new(8.0, 8.0, std::f32::consts::FRAC_PI_4),
+            0.0,
+        );
+        assert_eq!(collision_cause(&corner), Cause::WallFace);
+    }
+
+    #[test]
+    fn timeouts_are_standing_circling_or_wandering() {
+        let still = vec![Point2::new(1.0, 1.0); 200];
+        assert_eq!(timeout_cause(&still), Cause::Standing);
+        let circle: Vec<_> = (0..200)
+            .map(|k| {
+                let a = k as f32 * 0.1;
+                Point2::new(5.0 + 0.5 * a.cos(), 5.0 + 0.5 * a.sin())
+            })
+            .collect();
+        assert_eq!(timeout_cause(&circle), Cause::Circling);
+        let line: Vec<_> = (0..200)
+            .map(|k| Point2::new(k as f32 * 0.05, 1.0))
+            .collect();
+        assert_eq!(timeout_cause(&line), Cause::Wandering);
+    }
+}

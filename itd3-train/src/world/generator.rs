@@ -1,0 +1,381 @@
+//! Procedural rooms (docs/design.md §1): every episode a new room of the kinds users build —
+//! offices joined by doorways, a corridor with rooms off it, warehouse shelving rows, an open
+//! hall with free-standing walls — furnished with chairs and tables (thin legs) and 0–15
+//! obstacles of 5–40 cm, all drawn from the episode's seed.
+
+use rand::rngs::StdRng;
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use super::config::{ObstacleRule, Region, Room, WorldError};
+use super::shapes::{Circle, Segment};
+
+/// How procedural rooms are drawn (a world file's `[generator]` section; every field has a
+/// default).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GeneratorConfig {
+    /// Probability that an episode's room is generated rather than the file's own (1: always).
+    pub share: f32,
+    /// Range of each side of the room (m), drawn independently.
+    pub size: [f32; 2],
+    /// Range of doorway and gap widths (m).
+    pub doorway: [f32; 2],
+    /// Range of the number of random obstacles.
+    pub clutter: [usize; 2],
+    /// Range of their radii (m).
+    pub radius: [f32; 2],
+    /// Largest number of chairs and tables (four thin legs each).
+    pub furniture: usize,
+}
+
+impl Default for GeneratorConfig {
+    fn default() -> Self {
+        Self {
+            share: 1.0,
+            size: [6.0, 14.0],
+            doorway: [1.0, 1.5],
+            clutter: [0, 15],
+            radius: [0.05, 0.4],
+            furniture: 3,
+        }
+    }
+}
+
+/// One episode's room: everything a world file's layout sections give, generated.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Layout {
+    /// The walled room.
+    pub room: Room,
+    /// The room's walls then the internal ones.
+    pub walls: Vec<Segment>,
+    /// Obstacles placed with the room (furniture legs, a file's fixed obstacles).
+    pub fixed: Vec<Circle>,
+    /// How the random obstacles are drawn.
+    pub obstacles: ObstacleRule,
+    /// Where starts are drawn.
+    pub start: Region,
+    /// Where goals are drawn.
+    pub goal: Region,
+}
+
+/// Gap (m) kept between the generated structure and the room's walls, so it never seals a part
+/// of the room off by itself.
+const END_GAP: f32 = 1.0;
+
+fn invalid(field: &str, problem: String) -> WorldError {
+    WorldError::Invalid {
+        field: format!("generator.{field}"),
+        problem,
+    }
+}
+
+impl GeneratorConfig {
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), WorldError> {
+        let range = |field: &str, [lo, hi]: [f32; 2], min: f32, max: f32| {
+            let ok = lo.is_finite() && hi.is_finite() && min <= lo && lo <= hi && hi <= max;
+            if ok {
+                Ok(())
+            } else {
+                Err(invalid(
+                    field,
+                    format!(
+                        "must be [low, high] with {min} ≤ low ≤ high ≤ {max}, got [{lo}, {hi}]"
+                    ),
+                ))
+            }
+        };
+        if !(0.0..=1.0).contains(&self.share) {
+            return Err(invalid(
+                "share",
+                format!("must be in [0, 1], got {}", self.share),
+            ));
+        }
+        range("size", self.size, 4.0, 40.0)?;
+        range("doorway", self.doorway, 0.5, 5.0)?;
+        range("radius", self.radius, 0.01, 1.0)?;
+        let [lo, hi] = self.clutter;
+        if lo > hi || hi > 64 {
+            return Err(invalid(
+                "clutter",
+                format!("must be [low, high] with low ≤ high ≤ 64, got [{lo}, {hi}]"),
+            ));
+        }
+        if self.furniture > 16 {
+            return Err(invalid(
+                "furniture",
+                format!("at most 16, got {}", self.furniture),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Draws a room. The robot's `radius` sets how far clutter keeps from walls and from each
+    /// other, so that most gaps stay passable (reachability is still checked per episode).
+    pub fn generate(&self, rng: &mut StdRng, robot_radius: f32) -> Layout {
+        let w = rng.random_range(self.size[0]..=self.size[1]);
+        let h = rng.random_range(self.size[0]..=self.size[1]);
+        let room = Room {
+            width: w,
+            height: h,
+        };
+        let mut walls = room_walls(w, h);
+        match rng.random_range(0..4) {
+            0 => self.offices(rng, w, h, &mut walls),
+            1 => self.corridor(rng, w, h, &mut walls),
+            2 => shelves(rng, w, h, &mut walls),
+            _ => open_hall(rng, w, h, &mut walls),
+        }
+        let mut fixed = Vec::new();
+        for _ in 0..rng.random_range(0..=self.furniture) {
+            furniture(rng, w, h, &walls, &mut fixed);
+        }
+        let (lo, hi) = (self.radius[0], self.radius[1]);
+        let margin = robot_radius + 0.05;
+        let region = Region {
+            min: [margin + 0.1, margin + 0.1],
+            max: [w - margin - 0.1, h - margin - 0.1],
+        };
+        Layout {
+            room,
+            walls,
+            fixed,
+            obstacles: ObstacleRule {
+                count: rng.random_range(self.clutter[0]..=self.clutter[1]),
+                radius_min: lo,
+                radius_max: hi,
+                clearance: 2.0 * robot_radius + 0.1,
+            },
+            start: region,
+            goal: region,
+        }
+    }
+
+    fn door_width(&self, rng: &mut StdRng) -> f32 {
+        rng.random_range(self.doorway[0]..=self.doorway[1])
+    }
+
+    /// One to three partitions across the room, each with one or two doorways.
+    fn offices(&self, rng: &mut StdRng, w: f32, h: f32, walls: &mut Vec<Segment>) {
+        let vertical = rng.random_bool(0.5);
+        let (long, across) = if vertical { (w, h) } else { (h, w) };
+        let parts = rng
+            .random_range(1..=3usize)
+            .min((long / 3.0) as usize)
+            .max(1);
+        for i in 0..parts {
+            let at = long * (i as f32 + 1.0) / (parts as f32 + 1.0) + rng.random_range(-0.5..=0.5);
+            let doors = rng.random_range(1..=2usize);
+            let line = self.wall_with_doors(rng, across, doors);
+            for (a, b) in line {
+                walls.push(if vertical {
+                    Segment::new([at, a], [at, b])
+                } else {
+                    Segment::new([a, at], [b, at])
+                });
+            }
+        }
+    }
+
+    /// A corridor 1.2–2 m wide along the room's long side, its two walls pierced by doorways
+    /// and stopping short of the end walls.
+    fn corridor(&self, rng: &mut StdRng, w: f32, h: f32, walls: &mut Vec<Segment>) {
+        let along_x = w >= h;
+        let (long, across) = if along_x { (w, h) } else { (h, w) };
+        let width = rng.random_range(1.2..=2.0);
+        let centre = rng.random_range(across * 0.35..=across * 0.65);
+        for side in [centre - width / 2.0, centre + width / 2.0] {
+            let doors = rng.random_range(1..=2usize);
+            let span = (END_GAP, long - END_GAP);
+            for (a, b) in self.pieces_with_doors(rng, span, doors) {
+                walls.push(if along_x {
+                    Segment::new([a, side], [b, side])
+                } else {
+                    Segment::new([side, a], [side, b])
+                });
+            }
+        }
+    }
+
+    /// Pieces of a wall spanning `0..across` with `doors` doorways.
+    fn wall_with_doors(&self, rng: &mut StdRng, across: f32, doors: usize) -> Vec<(f32, f32)> {
+        self.pieces_with_doors(rng, (0.0, across), doors)
+    }
+
+    /// Splits `span` into wall pieces around `doors` doorways placed at random, none closer
+    /// than 0.3 m to an end.
+    fn pieces_with_doors(
+        &self,
+        rng: &mut StdRng,
+        (start, end): (f32, f32),
+        doors: usize,
+    ) -> Vec<(f32, f32)> {
+        let len = end - start;
+        let mut pieces = Vec::new();
+        let slot = len / doors as f32;
+        let mut cursor = start;
+        for d in 0..doors {
+            let width = self.door_width(rng).min(slot - 0.6);
+            if width <= 0.0 {
+                continue;
+            }
+            let lo = start + slot * d as f32 + 0.3;
+            let hi = start + slot * (d as f32 + 1.0) - 0.3 - width;
+            let at = if hi > lo {
+                rng.random_range(lo..=hi)
+            } else {
+                lo
+            };
+            if at - cursor > 0.05 {
+                pieces.push((cursor, at));
+            }
+            cursor = at + width;
+        }
+        if end - cursor > 0.05 {
+            pieces.push((cursor, end));
+        }
+        pieces
+    }
+}
+
+fn room_walls(w: f32, h: f32) -> Vec<Segment> {
+    vec![
+        Segment::new([0.0, 0.0], [w, 0.0]),
+        Segment::new([w, 0.0], [w, h]),
+        Segment::new([w, h], [0.0, h]),
+        Segment::new([0.0, h], [0.0, 0.0]),
+    ]
+}
+
+/// An axis-aligned box as four walls.
+fn push_box(walls: &mut Vec<Segment>, lo: [f32; 2], hi: [f32; 2]) {
+    walls.push(Segment::new([lo[0], lo[1]], [hi[0], lo[1]]));
+    walls.push(Segment::new([hi[0], lo[1]], [hi[0], hi[1]]));
+    walls.push(Segment::new([hi[0], hi[1]], [lo[0], hi[1]]));
+    walls.push(Segment::new([lo[0], hi[1]], [lo[0], lo[1]]));
+}
+
+/// Warehouse shelving: parallel rows 0.4–0.8 m deep with aisles 1.2–2.2 m wide between
+/// them, a cross aisle at each end, and sometimes a row split in two by a gap.
+fn shelves(rng: &mut StdRng, w: f32, h: f32, walls: &mut Vec<Segment>) {
+    let along_x = rng.random_bool(0.5);
+    let (long, across) = if along_x { (w, h) } else { (h, w) };
+    let depth = rng.random_range(0.4..=0.8);
+    let aisle = rng.random_range(1.2..=2.2);
+    let end_gap = rng.random_range(END_GAP..=2.0f32.min(long / 4.0).max(END_GAP));
+    let mut at = aisle;
+    while at + depth + aisle <= across {
+        let mut pieces = vec![(end_gap, long - end_gap)];
+        if long > 8.0 && rng.random_bool(0.4) {
+            let mid = rng.random_range(long * 0.35..=long * 0.65);
+            let gap = rng.random_range(1.0..=1.6);
+            pieces = vec![
+                (end_gap, mid - gap / 2.0),
+                (mid + gap / 2.0, long - end_gap),
+            ];
+        }
+        for (a, b) in pieces {
+            if b - a < 0.5 {
+                continue;
+            }
+            let (lo, hi) = if along_x {
+                ([a, at], [b, at + depth])
+            } else {
+                ([at, a], [at + depth, b])
+            };
+            push_box(walls, lo, hi);
+        }
+        at += depth + aisle;
+    }
+}
+
+/// An open hall with up to three free-standing walls 1–4 m long at any angle, and pillars of
+/// the clutter.
+fn open_hall(rng: &mut StdRng, w: f32, h: f32, walls: &mut Vec<Segment>) {
+    for _ in 0..rng.random_range(0..=3) {
+        let len = rng.random_range(1.0..=4.0f32);
+        let angle = rng.random_range(0.0..std::f32::consts::PI);
+        let (dx, dy) = (len * angle.cos() / 2.0, len * angle.sin() / 2.0);
+        let cx =
+            rng.random_range(END_GAP + dx.abs()..=(w - END_GAP - dx.abs()).max(END_GAP + dx.abs()));
+        let cy =
+            rng.random_range(END_GAP + dy.abs()..=(h - END_GAP - dy.abs()).max(END_GAP + dy.abs()));
+        walls.push(Segment::new([cx - dx, cy - dy], [cx + dx, cy + dy]));
+    }
+}
+
+/// A chair or table: four legs 2–4 cm thick at the corners of a 0.45–1.2 m square, placed
+/// away from walls and other furniture when a spot turns up.
+fn furniture(rng: &mut StdRng, w: f32, h: f32, walls: &[Segment], fixed: &mut Vec<Circle>) {
+    let side = rng.random_range(0.45..=1.2f32);
+    let leg = rng.random_range(0.02..=0.04);
+    for _ in 0..50 {
+        let x = rng.random_range(0.3..=(w - side - 0.3));
+        let y = rng.random_range(0.3..=(h - side - 0.3));
+        let legs =
+            [[x, y], [x + side, y], [x, y + side], [x + side, y + side]].map(|[x, y]| Circle {
+                center: nalgebra::Point2::new(x, y),
+                radius: leg,
+            });
+        let free = legs.iter().all(|l| {
+            walls.iter().all(|s| s.distance_to(l.center) > 0.5)
+                && fixed.iter().all(|o| o.distance_to(l.center) > 0.5)
+        });
+        if free {
+            fixed.extend_from_slice(&legs);
+            return;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn generated_rooms_are_seeded_sized_and_walled_inside() {
+        let g = GeneratorConfig::default();
+        for seed in 0..300 {
+            let a = g.generate(&mut StdRng::seed_from_u64(seed), 0.2);
+            let b = g.generate(&mut StdRng::seed_from_u64(seed), 0.2);
+            assert_eq!(a, b, "seed {seed}");
+            let Room { width, height } = a.room;
+            assert!((6.0..=14.0).contains(&width) && (6.0..=14.0).contains(&height));
+            let inside = |p: nalgebra::Point2<f32>| {
+                (-1e-4..=width + 1e-4).contains(&p.x) && (-1e-4..=height + 1e-4).contains(&p.y)
+            };
+            for s in &a.walls {
+                assert!(inside(s.from) && inside(s.to), "seed {seed}: {s:?}");
+            }
+            assert!(a.obstacles.count <= 15);
+            assert!(a.fixed.len() <= 12 && a.fixed.len() % 4 == 0);
+        }
+    }
+
+    #[test]
+    fn a_bad_generator_field_is_refused_by_name() {
+        let mut g = GeneratorConfig::default();
+        g.size = [10.0, 6.0];
+        assert!(g
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("generator.size"));
+        let mut g = GeneratorConfig::default();
+        g.clutter = [3, 100];
+        assert!(g
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("generator.clutter"));
+        let mut g = GeneratorConfig::default();
+        g.share = f32::NAN;
+        assert!(g
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("generator.share"));
+    }
+}

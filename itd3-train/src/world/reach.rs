@@ -1,0 +1,126 @@
+//! Reachability: a flood fill over a grid of the room, so that no episode's goal is walled off
+//! from its start (docs/design.md §1).
+
+use nalgebra::Point2;
+
+use super::config::Room;
+
+/// Grid cell side (m).
+const CELL: f32 = 0.1;
+
+/// The cells of a room the robot's centre can reach from a start point.
+#[derive(Clone, Debug)]
+pub struct ReachGrid {
+    nx: usize,
+    ny: usize,
+    reached: Vec<bool>,
+}
+
+impl ReachGrid {
+    /// Floods from `from` over the cells whose centre has more than `need` of `clearance`.
+    /// Two neighbouring free centres are 0.1 m apart, so every point between them has more
+    /// than `need − 0.05` of clearance: with `need > radius + 0.05`, a reached cell is one the
+    /// robot's disc can drive to without touching anything.
+    pub fn flood(
+        room: &Room,
+        clearance: impl Fn(Point2<f32>) -> f32,
+        need: f32,
+        from: Point2<f32>,
+    ) -> Self {
+        let nx = ((room.width / CELL).ceil() as usize).max(1);
+        let ny = ((room.height / CELL).ceil() as usize).max(1);
+        let mut free = vec![false; nx * ny];
+        for j in 0..ny {
+            for i in 0..nx {
+                free[j * nx + i] = clearance(centre(i, j)) > need;
+            }
+        }
+        let mut reached = vec![false; nx * ny];
+        let mut stack = Vec::new();
+        if let Some(k) = index(nx, ny, from) {
+            if free[k] {
+                reached[k] = true;
+                stack.push(k);
+            }
+        }
+        while let Some(k) = stack.pop() {
+            let (i, j) = (k % nx, k / nx);
+            let neighbours = [
+                (i > 0).then(|| k - 1),
+                (i + 1 < nx).then(|| k + 1),
+                (j > 0).then(|| k - nx),
+                (j + 1 < ny).then(|| k + nx),
+            ];
+            for n in neighbours.into_iter().flatten() {
+                if free[n] && !reached[n] {
+                    reached[n] = true;
+                    stack.push(n);
+                }
+            }
+        }
+        Self { nx, ny, reached }
+    }
+
+    /// True if the cell holding `p` was reached.
+    pub fn reaches(&self, p: Point2<f32>) -> bool {
+        index(self.nx, self.ny, p).is_some_and(|k| self.reached[k])
+    }
+
+    /// Number of reached cells (tests, reports).
+    pub fn reached_cells(&self) -> usize {
+        self.reached.iter().filter(|r| **r).count()
+    }
+}
+
+fn centre(i: usize, j: usize) -> Point2<f32> {
+    Point2::new((i as f32 + 0.5) * CELL, (j as f32 + 0.5) * CELL)
+}
+
+fn index(nx: usize, ny: usize, p: Point2<f32>) -> Option<usize> {
+    if !(p.x >= 0.0 && p.y >= 0.0) {
+        return None;
+    }
+    let (i, j) = ((p.x / CELL) as usize, (p.y / CELL) as usize);
+    (i < nx && j < ny).then_some(j * nx + i)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::Segment;
+
+    #[test]
+    fn a_wall_across_the_room_cuts_it_in_two_and_a_doorway_joins_it() {
+        let room = Room {
+            width: 6.0,
+            height: 4.0,
+        };
+        let clearance = |walls: &[Segment], p: Point2<f32>| {
+            walls
+                .iter()
+                .map(|w| w.distance_to(p))
+                .fold(f32::INFINITY, f32::min)
+        };
+        let mut walls = vec![
+            Segment::new([0.0, 0.0], [6.0, 0.0]),
+            Segment::new([6.0, 0.0], [6.0, 4.0]),
+            Segment::new([6.0, 4.0], [0.0, 4.0]),
+            Segment::new([0.0, 4.0], [0.0, 0.0]),
+            Segment::new([3.0, 0.0], [3.0, 4.0]),
+        ];
+        let (a, b) = (Point2::new(1.0, 2.0), Point2::new(5.0, 2.0));
+        let g = ReachGrid::flood(&room, |p| clearance(&walls, p), 0.26, a);
+        assert!(g.reaches(a) && !g.reaches(b));
+        // a 1 m doorway: passable for a 0.2 m robot
+        walls[4] = Segment::new([3.0, 0.0], [3.0, 1.5]);
+        walls.push(Segment::new([3.0, 2.5], [3.0, 4.0]));
+        let g = ReachGrid::flood(&room, |p| clearance(&walls, p), 0.26, a);
+        assert!(g.reaches(b));
+        // a 0.45 m gap is not (it needs more than 2 × 0.26 m)
+        walls[4] = Segment::new([3.0, 0.0], [3.0, 1.8]);
+        walls[5] = Segment::new([3.0, 2.25], [3.0, 4.0]);
+        let g = ReachGrid::flood(&room, |p| clearance(&walls, p), 0.26, a);
+        assert!(!g.reaches(b));
+        assert!(g.reached_cells() > 0);
+    }
+}
