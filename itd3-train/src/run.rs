@@ -77,7 +77,7 @@ pub struct RunConfig {
     /// Procedural rooms mixed into the training episodes (and the validation episodes that
     /// pick the kept policy): `share` of them are generated rooms, the rest the world's own.
     /// Absent: train on the world alone, as the paper does.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub train_generator: Option<GeneratorConfig>,
 }
 
@@ -860,6 +860,22 @@ mod tests {
                 agent_bits(&resumed),
                 "{algo:?} on {threads} threads"
             );
+        }
+    }
+
+    #[test]
+    fn configs_with_and_without_generators_round_trip_through_checkpoint_bytes() {
+        // postcard is not self-describing: an Option skipped when None would shift every later
+        // field, so each optional section must always be written
+        let mut a = RunConfig::new(Algo::Itd3, PresetName::Compact, WorldConfig::generated());
+        a.train_generator = None;
+        let b = RunConfig::new(Algo::Td3, PresetName::Compact, WorldConfig::default());
+        for cfg in [a, b] {
+            let bytes = postcard::to_allocvec(&cfg).unwrap();
+            let back: RunConfig = postcard::from_bytes(&bytes).unwrap();
+            assert_eq!(back, cfg);
+            let text = toml::to_string(&cfg).unwrap();
+            assert_eq!(toml::from_str::<RunConfig>(&text).unwrap(), cfg);
         }
     }
 

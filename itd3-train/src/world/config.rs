@@ -158,7 +158,7 @@ pub struct WorldConfig {
     pub reward: RewardConfig,
     /// Procedural rooms: with probability `generator.share` an episode's room is generated
     /// instead of the one above (absent: never).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     pub generator: Option<GeneratorConfig>,
 }
 

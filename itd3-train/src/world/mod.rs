@@ -339,7 +339,8 @@ impl NavWorld {
         };
         let grid = ReachGrid::flood(
             &self.layout.room,
-            |p| self.clearance(p),
+            &self.layout.walls,
+            &self.obstacles,
             body + REACH_MARGIN,
             start,
         );
