@@ -24,7 +24,7 @@ use itd3_train::run::{
     PresetName, RunConfig, RunDir, RunError, RuntimePolicy,
 };
 use itd3_train::seeds::EpisodeSet;
-use itd3_train::ship::ShippedFile;
+use itd3_train::ship::{evaluate_rooms, ShippedFile};
 use itd3_train::train::{LoopState, MetricsRow, Trainer};
 use itd3_train::world::{GeneratorConfig, NavWorld, WorldConfig};
 use serde::Serialize;
@@ -120,14 +120,18 @@ struct UpgradeArgs {
 #[derive(Args)]
 struct ShipArgs {
     /// Finished run directory (holding policy.itd3, policy-int8.itd3 and checkpoint.bin).
-    #[arg(long)]
-    run: PathBuf,
+    #[arg(long, required_unless_present = "refresh")]
+    run: Option<PathBuf>,
     /// Base name of the shipped files: NAME-f32.itd3, NAME-int8.itd3 (and their .toml).
-    #[arg(long)]
-    name: String,
+    #[arg(long, required_unless_present = "refresh")]
+    name: Option<String>,
     /// The command that trained the run, as a user would type it (recorded in the metadata).
-    #[arg(long)]
-    command: String,
+    #[arg(long, required_unless_present = "refresh")]
+    command: Option<String>,
+    /// Instead of shipping a run, re-evaluate every file already in the weights directory
+    /// (after a change to the worlds) and rewrite its metadata and the README.
+    #[arg(long, conflicts_with_all = ["run", "name", "command"])]
+    refresh: bool,
     /// Also ship the int8 file.
     #[arg(long)]
     int8: bool,
@@ -992,77 +996,130 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
     Ok(())
 }
 
+/// Writes a shipped file's metadata (and the weight file itself when given).
+fn write_shipped(dir: &Path, meta: &ShippedFile, bytes: Option<&[u8]>) -> Result<(), RunError> {
+    let text = toml::to_string(meta)
+        .map_err(|e| RunError::Run(format!("cannot encode metadata: {e}")))?;
+    let path = dir.join(&meta.file);
+    if let Some(bytes) = bytes {
+        itd3_train::run::write_atomic(&path, bytes)?;
+    }
+    itd3_train::run::write_atomic(&path.with_extension("toml"), text.as_bytes())?;
+    let h = &meta.held_out;
+    out!(
+        "shipped {}: success {}, collision {}, timeout {}",
+        path.display(),
+        percent(h.success_rate),
+        percent(h.collision_rate),
+        percent(h.timeout_rate)
+    );
+    Ok(())
+}
+
+/// `ship --refresh`: re-evaluates every shipped file in place.
+fn refresh_shipped(args: &ShipArgs, world: &WorldConfig) -> Result<(), RunError> {
+    for meta_path in shipped_metadata(&args.dir)? {
+        let text = std::fs::read_to_string(&meta_path).map_err(|source| RunError::Io {
+            what: "cannot read",
+            path: meta_path.display().to_string(),
+            source,
+        })?;
+        let mut meta: ShippedFile = toml::from_str(&text).map_err(|e| RunError::Format {
+            what: "weight metadata",
+            path: meta_path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        let weights = args.dir.join(&meta.file);
+        let bytes = std::fs::read(&weights).map_err(|source| RunError::Io {
+            what: "cannot read",
+            path: weights.display().to_string(),
+            source,
+        })?;
+        meta.held_out = evaluate_file(&bytes, world, args.episodes, 0)?;
+        meta.rooms = evaluate_rooms(&bytes, args.episodes)?;
+        write_shipped(&args.dir, &meta, None)?;
+    }
+    Ok(())
+}
+
+/// The `.toml` metadata files of a weights directory.
+fn shipped_metadata(dir: &Path) -> Result<Vec<PathBuf>, RunError> {
+    let list = |source| RunError::Io {
+        what: "cannot list",
+        path: dir.display().to_string(),
+        source,
+    };
+    let mut v = Vec::new();
+    for e in std::fs::read_dir(dir).map_err(list)? {
+        let p = e.map_err(list)?.path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            v.push(p);
+        }
+    }
+    v.sort();
+    Ok(v)
+}
+
 fn ship(args: ShipArgs) -> Result<(), RunError> {
     let io = |what: &'static str, p: &std::path::Path| {
         let path = p.display().to_string();
         move |source| RunError::Io { what, path, source }
     };
-    let run = RunDir(args.run.clone());
-    let ck = read_checkpoint(&run.checkpoint())?;
     let world = load_world(&args.world)?;
-    if world.name != ck.config.world.name {
-        return Err(RunError::Run(format!(
-            "the run trained on world `{}`, not `{}`",
-            ck.config.world.name, world.name
-        )));
-    }
-    let mut encodings = vec![Encoding::F32];
-    if args.int8 {
-        encodings.push(Encoding::Int8);
-    }
-    for enc in encodings {
-        let tag = match enc {
-            Encoding::F32 => "f32",
-            Encoding::Int8 => "int8",
-        };
-        let file = format!("{}-{tag}.itd3", args.name);
-        let src = run.weights(enc);
-        let bytes = std::fs::read(&src).map_err(io("cannot read", &src))?;
-        let held_out = evaluate_file(&bytes, &world, args.episodes, 0)?;
-        let meta = ShippedFile {
-            file: file.clone(),
-            algorithm: ck.config.algo.name().into(),
-            preset: ck.config.preset.preset().name().into(),
-            encoding: tag.into(),
-            seed: ck.config.train.seed,
-            training_steps: ck.state.step,
-            kept_step: ck.best.as_ref().map_or(ck.state.step, |b| b.step),
-            wall_seconds: ck.state.metrics.last().map_or(0.0, |r| r.wall_seconds),
-            threads: ck.config.threads,
-            world: world.name.clone(),
-            command: args.command.clone(),
-            eval_seed: 0,
-            held_out,
-        };
-        let text = toml::to_string(&meta)
-            .map_err(|e| RunError::Run(format!("cannot encode metadata: {e}")))?;
-        itd3_train::run::write_atomic(&args.dir.join(&file), &bytes)?;
-        itd3_train::run::write_atomic(
-            &args.dir.join(&file).with_extension("toml"),
-            text.as_bytes(),
-        )?;
-        out!(
-            "shipped {}: success {}, collision {}, timeout {}",
-            args.dir.join(&file).display(),
-            percent(held_out.success_rate),
-            percent(held_out.collision_rate),
-            percent(held_out.timeout_rate)
-        );
+    if args.refresh {
+        refresh_shipped(&args, &world)?;
+    } else if let (Some(run), Some(name), Some(command)) = (&args.run, &args.name, &args.command)
+    {
+        let run = RunDir(run.clone());
+        let ck = read_checkpoint(&run.checkpoint())?;
+        if world.name != ck.config.world.name {
+            return Err(RunError::Run(format!(
+                "the run trained on world `{}`, not `{}`",
+                ck.config.world.name, world.name
+            )));
+        }
+        let mut encodings = vec![Encoding::F32];
+        if args.int8 {
+            encodings.push(Encoding::Int8);
+        }
+        for enc in encodings {
+            let tag = match enc {
+                Encoding::F32 => "f32",
+                Encoding::Int8 => "int8",
+            };
+            let file = format!("{name}-{tag}.itd3");
+            let src = run.weights(enc);
+            let bytes = std::fs::read(&src).map_err(io("cannot read", &src))?;
+            let held_out = evaluate_file(&bytes, &world, args.episodes, 0)?;
+            let meta = ShippedFile {
+                file: file.clone(),
+                algorithm: ck.config.algo.name().into(),
+                preset: ck.config.preset.preset().name().into(),
+                encoding: tag.into(),
+                seed: ck.config.train.seed,
+                training_steps: ck.state.step,
+                kept_step: ck.best.as_ref().map_or(ck.state.step, |b| b.step),
+                wall_seconds: ck.state.metrics.last().map_or(0.0, |r| r.wall_seconds),
+                threads: ck.config.threads,
+                world: world.name.clone(),
+                command: command.clone(),
+                eval_seed: 0,
+                held_out,
+                rooms: evaluate_rooms(&bytes, args.episodes)?,
+            };
+            write_shipped(&args.dir, &meta, Some(&bytes))?;
+        }
     }
     // weights/README.md from every metadata file there
     let mut all = Vec::new();
-    let entries = std::fs::read_dir(&args.dir).map_err(io("cannot list", &args.dir))?;
-    for e in entries {
-        let p = e.map_err(io("cannot list", &args.dir))?.path();
-        if p.extension().is_some_and(|x| x == "toml") {
-            let text = std::fs::read_to_string(&p).map_err(io("cannot read", &p))?;
-            let meta: ShippedFile = toml::from_str(&text).map_err(|e| RunError::Format {
-                what: "weight metadata",
-                path: p.display().to_string(),
-                message: e.to_string(),
-            })?;
-            all.push(meta);
-        }
+    for p in shipped_metadata(&args.dir)? {
+        let text = std::fs::read_to_string(&p).map_err(io("cannot read", &p))?;
+        let meta: ShippedFile = toml::from_str(&text).map_err(|e| RunError::Format {
+            what: "weight metadata",
+            path: p.display().to_string(),
+            message: e.to_string(),
+        })?;
+        all.push(meta);
     }
     all.sort_by(|a, b| a.file.cmp(&b.file));
     let readme = args.dir.join("README.md");

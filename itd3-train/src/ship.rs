@@ -2,9 +2,70 @@
 //! (`NAME.toml`: what made it and how it does on held-out episodes), and `weights/README.md`
 //! is rendered from those files by `itd3-train ship`, never typed by hand.
 
+use std::path::{Path, PathBuf};
+
 use serde::{Deserialize, Serialize};
 
 use crate::eval::EvalReport;
+use crate::run::{evaluate_file, RunError};
+use crate::world::WorldConfig;
+
+/// A shipped file's held-out results on one room other than the one it was trained for.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RoomResult {
+    /// World name (`generated`, or an example world's).
+    pub world: String,
+    /// Test episodes.
+    pub episodes: usize,
+    /// Fraction that reached the goal.
+    pub success_rate: f64,
+    /// Fraction that collided.
+    pub collision_rate: f64,
+    /// Fraction that timed out.
+    pub timeout_rate: f64,
+}
+
+/// The rooms every shipped file is also tested on: the generated test set, then the example
+/// worlds in `itd3-train/worlds/` other than the default one, by name.
+pub fn test_rooms() -> Result<Vec<WorldConfig>, RunError> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map_err(|source| RunError::Io {
+            what: "cannot list",
+            path: dir.display().to_string(),
+            source,
+        })?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    let mut rooms = vec![WorldConfig::generated()];
+    for f in files {
+        let w = WorldConfig::from_path(&f)?;
+        if w.name != "default" {
+            rooms.push(w);
+        }
+    }
+    Ok(rooms)
+}
+
+/// Held-out results of a weight file on every room of [`test_rooms`].
+pub fn evaluate_rooms(bytes: &[u8], episodes: usize) -> Result<Vec<RoomResult>, RunError> {
+    test_rooms()?
+        .iter()
+        .map(|w| {
+            let r = evaluate_file(bytes, w, episodes, 0)?;
+            Ok(RoomResult {
+                world: w.name.clone(),
+                episodes,
+                success_rate: r.success_rate,
+                collision_rate: r.collision_rate,
+                timeout_rate: r.timeout_rate,
+            })
+        })
+        .collect()
+}
 
 /// Metadata of one shipped weight file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -36,6 +97,10 @@ pub struct ShippedFile {
     pub eval_seed: u64,
     /// Held-out test results of this file through `itd3-embedded`.
     pub held_out: EvalReport,
+    /// Held-out results on rooms it was not trained for (the generated test set, the example
+    /// worlds).
+    #[serde(default)]
+    pub rooms: Vec<RoomResult>,
 }
 
 fn pct(x: f64) -> String {
@@ -79,6 +144,43 @@ pub fn readme(files: &[ShippedFile]) -> String {
             f.command
         ));
     }
+    // success / collision on every other room, one column per room
+    let names: Vec<&str> = files
+        .iter()
+        .flat_map(|f| f.rooms.iter().map(|r| r.world.as_str()))
+        .fold(Vec::new(), |mut v, n| {
+            if !v.contains(&n) {
+                v.push(n);
+            }
+            v
+        });
+    if !names.is_empty() {
+        s.push_str(
+            "\nOn rooms the files were not trained for (success / collision over the test \
+             episodes of each; `generated` is the procedural test set, the rest are \
+             `itd3-train/worlds/`):\n\n| file |",
+        );
+        for n in &names {
+            s.push_str(&format!(" {n} |"));
+        }
+        s.push_str("\n|---|");
+        s.push_str(&"---|".repeat(names.len()));
+        s.push('\n');
+        for f in files {
+            s.push_str(&format!("| `{}` |", f.file));
+            for n in &names {
+                match f.rooms.iter().find(|r| r.world == *n) {
+                    Some(r) => s.push_str(&format!(
+                        " {} / {} |",
+                        pct(r.success_rate),
+                        pct(r.collision_rate)
+                    )),
+                    None => s.push_str(" – |"),
+                }
+            }
+            s.push('\n');
+        }
+    }
     let episodes = files.first().map_or(1000, |f| f.held_out.episodes);
     s.push_str(&format!(
         "\nHeld-out figures: {episodes} test episodes, evaluation seed 0, never used in training or to pick \
@@ -116,6 +218,13 @@ mod tests {
                 mean_steps_to_goal: Some(101.3),
                 mean_return: 150.0,
             },
+            rooms: vec![RoomResult {
+                world: "generated".into(),
+                episodes: 1000,
+                success_rate: 0.93,
+                collision_rate: 0.05,
+                timeout_rate: 0.02,
+            }],
         };
         let text = toml::to_string(&f).unwrap();
         assert_eq!(toml::from_str::<ShippedFile>(&text).unwrap(), f);
@@ -124,5 +233,7 @@ mod tests {
         assert_eq!(rows.len(), 2);
         assert!(rows[0].contains("| 150000 (140000) | 480 s (2 threads) |"));
         assert!(rows[0].contains("90.0 % / 8.0 % / 2.0 % | 101.3 |"));
+        assert!(md.contains("| generated |"));
+        assert!(md.contains("| 93.0 % / 5.0 % |"));
     }
 }
