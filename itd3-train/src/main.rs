@@ -146,18 +146,10 @@ struct ShipArgs {
     dir: PathBuf,
 }
 
-/// How ITD3's intrinsic reward is normalised (docs/design.md §4).
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-enum IntrinsicNorm {
-    /// `M ← max(0.999 M, max e)`: the curiosity signal stays alive all run.
-    Decaying,
-    /// `M ← max(M, max e)`: the paper's running maximum.
-    RunningMax,
-}
-
 #[derive(Args, Clone)]
 struct TrainArgs {
-    /// Algorithm: td3, itd3, itd3-no-intrinsic, itd3-no-mmd.
+    /// Algorithm: td3, itd3, or an ITD3 ablation: itd3-no-intrinsic, itd3-no-mmd,
+    /// itd3-running-max (the paper's intrinsic normaliser read literally).
     #[arg(long, value_enum, default_value = "itd3")]
     algo: Algo,
     /// Network widths: compact (64/64) or paper (256/256).
@@ -168,7 +160,7 @@ struct TrainArgs {
     #[arg(long)]
     world: Option<PathBuf>,
     /// Environment steps to train for (the default fits in about 15 minutes on 2 cores).
-    #[arg(long, default_value_t = 150_000, value_parser = count)]
+    #[arg(long, default_value_t = 350_000, value_parser = count)]
     steps: usize,
     /// Run seed (weights, exploration, training episodes).
     #[arg(long, default_value_t = 0)]
@@ -186,10 +178,6 @@ struct TrainArgs {
     /// Held-out episodes of the final evaluation.
     #[arg(long, default_value_t = 1000, value_parser = count)]
     final_episodes: usize,
-    /// Normaliser of ITD3's intrinsic reward: `decaying` (ours: the maximum forgets with a
-    /// half-life of ~700 updates) or `running-max` (the paper's words read literally).
-    #[arg(long, value_enum, default_value = "decaying")]
-    intrinsic_norm: IntrinsicNorm,
     /// Share of training episodes in procedural rooms (0: the world's own room only, as in the
     /// paper).
     #[arg(long, default_value_t = 0.5)]
@@ -291,6 +279,9 @@ struct CompareArgs {
     /// Output directory (one run directory per algorithm and seed, plus the comparison).
     #[arg(long, default_value = "runs/compare")]
     out: PathBuf,
+    /// Share of training episodes in procedural rooms (0: the world's own room only).
+    #[arg(long, default_value_t = 0.5)]
+    generated_share: f32,
     /// Runs trained at the same time (each on --threads threads).
     #[arg(long, default_value_t = 1, value_parser = count)]
     jobs: usize,
@@ -410,10 +401,6 @@ fn train(args: TrainArgs) -> Result<(RunDir, EvalReport), RunError> {
                     cfg.train.seed = args.seed;
                     cfg.train.eval_every = args.eval_every;
                     cfg.train.eval_episodes = args.eval_episodes;
-                    cfg.agent.intrinsic_max_decay = match args.intrinsic_norm {
-                        IntrinsicNorm::Decaying => itd3_train::itd3::DECAYING_MAX,
-                        IntrinsicNorm::RunningMax => 1.0,
-                    };
                     cfg.train_generator = (args.generated_share > 0.0).then_some(GeneratorConfig {
                         share: args.generated_share,
                         ..GeneratorConfig::default()
@@ -867,6 +854,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         seed,
         threads: args.threads,
         final_episodes: args.final_episodes,
+        generated_share: args.generated_share,
         out: Some(out.clone()),
         quiet: true,
         ..TrainArgs::default()
@@ -909,6 +897,16 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
             .map(|r| (r.step as f64, r.eval.success_rate))
             .collect(),
     })
+}
+
+/// The README section of a comparison: `WORLD-PRESET`, with `-share<S>` when the training mix
+/// is not the default.
+fn section_label(world: &str, preset: &str, share: f32) -> String {
+    if share == 0.5 {
+        format!("{world}-{preset}")
+    } else {
+        format!("{world}-{preset}-share{share}")
+    }
 }
 
 fn compare(args: CompareArgs) -> Result<(), RunError> {
@@ -977,7 +975,8 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
     if let Some(readme) = &args.readme {
         // the plot goes next to the README, under docs/results/
         let base = readme.parent().unwrap_or(std::path::Path::new(""));
-        let rel = format!("docs/results/{}-{preset}-success.png", world.name);
+        let label = section_label(&world.name, preset, args.generated_share);
+        let rel = format!("docs/results/{label}-success.png");
         let target = base.join(&rel);
         let io = |what: &'static str, p: &std::path::Path| {
             let path = p.display().to_string();
@@ -989,7 +988,7 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
         std::fs::copy(&plot, &target).map_err(io("cannot copy the plot to", &target))?;
         let doc = std::fs::read_to_string(readme).map_err(io("cannot read", readme))?;
         let body = results_section(&world.name, preset, args.final_episodes, &rows, &rel);
-        let label = format!("{}-{preset}", world.name);
+        let label = section_label(&world.name, preset, args.generated_share);
         itd3_train::run::write_atomic(readme, replace_section(&doc, &label, &body).as_bytes())?;
         out!("updated {} (section {label})", readme.display());
     }

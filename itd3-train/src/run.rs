@@ -41,6 +41,9 @@ pub enum Algo {
     Itd3NoIntrinsic,
     /// ITD3 without the MMD term (λ = 0).
     Itd3NoMmd,
+    /// ITD3 with the paper's intrinsic normaliser read literally: a running maximum that never
+    /// decays (`intrinsic_max_decay = 1`, docs/design.md §4).
+    Itd3RunningMax,
 }
 
 impl Algo {
@@ -51,6 +54,7 @@ impl Algo {
             Algo::Itd3 => "itd3",
             Algo::Itd3NoIntrinsic => "itd3-no-intrinsic",
             Algo::Itd3NoMmd => "itd3-no-mmd",
+            Algo::Itd3RunningMax => "itd3-running-max",
         }
     }
 }
@@ -115,6 +119,7 @@ impl RunConfig {
         match algo {
             Algo::Itd3NoIntrinsic => agent.beta = 0.0,
             Algo::Itd3NoMmd => agent.lambda = 0.0,
+            Algo::Itd3RunningMax => agent.intrinsic_max_decay = 1.0,
             Algo::Td3 | Algo::Itd3 => {}
         }
         Self {
@@ -662,6 +667,7 @@ mod tests {
             Algo::Itd3,
             Algo::Itd3NoIntrinsic,
             Algo::Itd3NoMmd,
+            Algo::Itd3RunningMax,
         ] {
             for preset in [PresetName::Paper, PresetName::Compact] {
                 RunConfig::new(algo, preset, WorldConfig::default())
