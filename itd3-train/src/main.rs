@@ -282,6 +282,10 @@ struct CompareArgs {
     /// Share of training episodes in procedural rooms (0: the world's own room only).
     #[arg(long, default_value_t = 0.5)]
     generated_share: f32,
+    /// Name of the README section to write (default: WORLD-PRESET, with `-share<S>` for a
+    /// non-default training mix).
+    #[arg(long, requires = "readme")]
+    section: Option<String>,
     /// Runs trained at the same time (each on --threads threads).
     #[arg(long, default_value_t = 1, value_parser = count)]
     jobs: usize,
@@ -975,7 +979,10 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
     if let Some(readme) = &args.readme {
         // the plot goes next to the README, under docs/results/
         let base = readme.parent().unwrap_or(std::path::Path::new(""));
-        let label = section_label(&world.name, preset, args.generated_share);
+        let label = args
+            .section
+            .clone()
+            .unwrap_or_else(|| section_label(&world.name, preset, args.generated_share));
         let rel = format!("docs/results/{label}-success.png");
         let target = base.join(&rel);
         let io = |what: &'static str, p: &std::path::Path| {
@@ -988,7 +995,6 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
         std::fs::copy(&plot, &target).map_err(io("cannot copy the plot to", &target))?;
         let doc = std::fs::read_to_string(readme).map_err(io("cannot read", readme))?;
         let body = results_section(&world.name, preset, args.final_episodes, &rows, &rel);
-        let label = section_label(&world.name, preset, args.generated_share);
         itd3_train::run::write_atomic(readme, replace_section(&doc, &label, &body).as_bytes())?;
         out!("updated {} (section {label})", readme.display());
     }
