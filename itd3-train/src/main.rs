@@ -1003,8 +1003,8 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
 
 /// Writes a shipped file's metadata (and the weight file itself when given).
 fn write_shipped(dir: &Path, meta: &ShippedFile, bytes: Option<&[u8]>) -> Result<(), RunError> {
-    let text = toml::to_string(meta)
-        .map_err(|e| RunError::Run(format!("cannot encode metadata: {e}")))?;
+    let text =
+        toml::to_string(meta).map_err(|e| RunError::Run(format!("cannot encode metadata: {e}")))?;
     let path = dir.join(&meta.file);
     if let Some(bytes) = bytes {
         itd3_train::run::write_atomic(&path, bytes)?;
@@ -1073,8 +1073,7 @@ fn ship(args: ShipArgs) -> Result<(), RunError> {
     let world = load_world(&args.world)?;
     if args.refresh {
         refresh_shipped(&args, &world)?;
-    } else if let (Some(run), Some(name), Some(command)) = (&args.run, &args.name, &args.command)
-    {
+    } else if let (Some(run), Some(name), Some(command)) = (&args.run, &args.name, &args.command) {
         let run = RunDir(run.clone());
         let ck = read_checkpoint(&run.checkpoint())?;
         if world.name != ck.config.world.name {

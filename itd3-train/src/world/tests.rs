@@ -415,3 +415,43 @@ fn dropout_returns_read_as_invalid_and_the_rest_are_kept() {
     let err = NavWorld::new(bad).unwrap_err().to_string();
     assert!(err.contains("sensor.rays"), "{err}");
 }
+
+#[test]
+fn every_generated_episode_has_a_reachable_goal_in_free_space() {
+    let mut w = NavWorld::new(WorldConfig::generated()).unwrap();
+    let mut obs = buf(&w);
+    let body = w.config().robot.radius;
+    let mut rooms = std::collections::HashSet::new();
+    for seed in 0..150 {
+        w.reset(seed, &mut obs);
+        let (start, goal) = (w.pose().position, w.goal());
+        assert!(w.clearance(start) > body, "seed {seed}: start in contact");
+        assert!(w.clearance(goal) > body, "seed {seed}: goal in contact");
+        let grid = ReachGrid::flood(&w.room(), w.walls(), w.obstacles(), body + 0.06, start);
+        assert!(grid.reaches(goal), "seed {seed}: goal walled off");
+        assert!((goal - start).norm() >= w.config().episode.min_goal_distance);
+        rooms.insert(w.room().width.to_bits());
+    }
+    assert!(rooms.len() > 100, "every episode draws its own room");
+}
+
+#[test]
+fn a_share_of_generated_rooms_mixes_with_the_files_own() {
+    let mut c = WorldConfig::default();
+    c.generator = Some(GeneratorConfig {
+        share: 0.5,
+        ..GeneratorConfig::default()
+    });
+    let mut w = NavWorld::new(c).unwrap();
+    let mut obs = buf(&w);
+    let own = (0..200)
+        .filter(|&seed| {
+            w.reset(seed, &mut obs);
+            w.room() == WorldConfig::default().room && w.walls().len() == 6
+        })
+        .count();
+    assert!(
+        (70..130).contains(&own),
+        "{own} of 200 episodes in the file's room"
+    );
+}
