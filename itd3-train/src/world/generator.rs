@@ -356,26 +356,22 @@ mod tests {
 
     #[test]
     fn a_bad_generator_field_is_refused_by_name() {
-        let mut g = GeneratorConfig::default();
-        g.size = [10.0, 6.0];
-        assert!(g
-            .validate()
-            .unwrap_err()
-            .to_string()
-            .contains("generator.size"));
-        let mut g = GeneratorConfig::default();
-        g.clutter = [3, 100];
-        assert!(g
-            .validate()
-            .unwrap_err()
-            .to_string()
-            .contains("generator.clutter"));
-        let mut g = GeneratorConfig::default();
-        g.share = f32::NAN;
-        assert!(g
-            .validate()
-            .unwrap_err()
-            .to_string()
-            .contains("generator.share"));
+        let refused = |g: GeneratorConfig| g.validate().unwrap_err().to_string();
+        let d = GeneratorConfig::default;
+        let bad_size = refused(GeneratorConfig {
+            size: [10.0, 6.0],
+            ..d()
+        });
+        assert!(bad_size.contains("generator.size"), "{bad_size}");
+        let bad_clutter = refused(GeneratorConfig {
+            clutter: [3, 100],
+            ..d()
+        });
+        assert!(bad_clutter.contains("generator.clutter"), "{bad_clutter}");
+        let bad_share = refused(GeneratorConfig {
+            share: f32::NAN,
+            ..d()
+        });
+        assert!(bad_share.contains("generator.share"), "{bad_share}");
     }
 }

@@ -164,12 +164,6 @@ mod tests {
             width: 6.0,
             height: 4.0,
         };
-        let clearance = |walls: &[Segment], p: Point2<f32>| {
-            walls
-                .iter()
-                .map(|w| w.distance_to(p))
-                .fold(f32::INFINITY, f32::min)
-        };
         let mut walls = vec![
             Segment::new([0.0, 0.0], [6.0, 0.0]),
             Segment::new([6.0, 0.0], [6.0, 4.0]),

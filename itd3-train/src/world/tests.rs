@@ -437,11 +437,13 @@ fn every_generated_episode_has_a_reachable_goal_in_free_space() {
 
 #[test]
 fn a_share_of_generated_rooms_mixes_with_the_files_own() {
-    let mut c = WorldConfig::default();
-    c.generator = Some(GeneratorConfig {
-        share: 0.5,
-        ..GeneratorConfig::default()
-    });
+    let c = WorldConfig {
+        generator: Some(GeneratorConfig {
+            share: 0.5,
+            ..GeneratorConfig::default()
+        }),
+        ..WorldConfig::default()
+    };
     let mut w = NavWorld::new(c).unwrap();
     let mut obs = buf(&w);
     let own = (0..200)
