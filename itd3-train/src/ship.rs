@@ -229,8 +229,13 @@ mod tests {
         let text = toml::to_string(&f).unwrap();
         assert_eq!(toml::from_str::<ShippedFile>(&text).unwrap(), f);
         let md = readme(&[f.clone(), f]);
-        let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| `")).collect();
+        let rows: Vec<&str> = md
+            .lines()
+            .filter(|l| l.starts_with("| `") && l.contains("threads)"))
+            .collect();
         assert_eq!(rows.len(), 2);
+        let room_rows = md.lines().filter(|l| l.starts_with("| `")).count() - rows.len();
+        assert_eq!(room_rows, 2, "one row per file in the rooms table");
         assert!(rows[0].contains("| 150000 (140000) | 480 s (2 threads) |"));
         assert!(rows[0].contains("90.0 % / 8.0 % / 2.0 % | 101.3 |"));
         assert!(md.contains("| generated |"));
