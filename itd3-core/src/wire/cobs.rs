@@ -150,7 +150,13 @@ mod tests {
                 enc.truncate(n);
                 enc
             };
-            prop_assert_eq!(ours, cobs::encode_vec(&data));
+            // the empty message is the one the two differ on: COBS proper writes it as the single
+            // code byte 0x01 (ours), the `cobs` crate as nothing
+            if data.is_empty() {
+                prop_assert_eq!(ours, vec![1u8]);
+            } else {
+                prop_assert_eq!(ours, cobs::encode_vec(&data));
+            }
         }
 
         #[test]
