@@ -102,13 +102,7 @@ pub fn collision_cause(world: &NavWorld) -> Cause {
     let mut best = (f32::INFINITY, p, Cause::WallFace);
     let walls = world.walls();
     for (i, w) in walls.iter().enumerate() {
-        let e = w.to - w.from;
-        let s = if e.norm_squared() > 0.0 {
-            ((p - w.from).dot(&e) / e.norm_squared()).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let c = w.from + e * s;
+        let c = w.closest_point(p);
         let d = (p - c).norm();
         if d < best.0 {
             let free_end = |end: Point2<f32>| {

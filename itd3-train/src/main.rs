@@ -21,7 +21,7 @@ use itd3_train::render::{draw_episodes, EpisodeTrace};
 use itd3_train::run::{
     create_run_dir, evaluate_file, export_both, obs_dim, read_checkpoint, read_config,
     write_checkpoint, write_config, write_metrics, Algo, AnyAgent, BestPolicy, Checkpoint,
-    PresetName, RunConfig, RunDir, RunError, RuntimePolicy,
+    PresetName, RunConfig, RunDir, RunError, RuntimePolicy, DEFAULT_GENERATED_SHARE,
 };
 use itd3_train::seeds::EpisodeSet;
 use itd3_train::ship::{evaluate_rooms, ShippedFile};
@@ -180,7 +180,7 @@ struct TrainArgs {
     final_episodes: usize,
     /// Share of training episodes in procedural rooms (0: the world's own room only, as in the
     /// paper).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = DEFAULT_GENERATED_SHARE)]
     generated_share: f32,
     /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
     /// an existing run directory is never overwritten.
@@ -280,7 +280,7 @@ struct CompareArgs {
     #[arg(long, default_value = "runs/compare")]
     out: PathBuf,
     /// Share of training episodes in procedural rooms (0: the world's own room only).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = DEFAULT_GENERATED_SHARE)]
     generated_share: f32,
     /// Name of the README section to write (default: WORLD-PRESET, with `-share<S>` for a
     /// non-default training mix).
@@ -405,10 +405,11 @@ fn train(args: TrainArgs) -> Result<(RunDir, EvalReport), RunError> {
                     cfg.train.seed = args.seed;
                     cfg.train.eval_every = args.eval_every;
                     cfg.train.eval_episodes = args.eval_episodes;
-                    cfg.train_generator = (args.generated_share > 0.0).then_some(GeneratorConfig {
-                        share: args.generated_share,
-                        ..GeneratorConfig::default()
-                    });
+                    cfg.train_generator =
+                        (args.generated_share != 0.0).then_some(GeneratorConfig {
+                            share: args.generated_share,
+                            ..GeneratorConfig::default()
+                        });
                     cfg
                 }
             };
@@ -906,7 +907,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
 /// The README section of a comparison: `WORLD-PRESET`, with `-share<S>` when the training mix
 /// is not the default.
 fn section_label(world: &str, preset: &str, share: f32) -> String {
-    if share == 0.5 {
+    if share == DEFAULT_GENERATED_SHARE {
         format!("{world}-{preset}")
     } else {
         format!("{world}-{preset}-share{share}")

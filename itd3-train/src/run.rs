@@ -29,6 +29,10 @@ use crate::td3::{AgentState, Td3};
 use crate::train::{LoopState, MetricsRow, TrainConfig};
 use crate::world::{GeneratorConfig, NavWorld, WorldConfig, WorldError};
 
+/// Share of training (and validation) episodes in procedural rooms unless a run says otherwise
+/// (docs/design.md §1).
+pub const DEFAULT_GENERATED_SHARE: f32 = 0.5;
+
 /// Which algorithm (and ablation) a run trains.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -131,7 +135,7 @@ impl RunConfig {
             agent,
             world,
             train_generator: Some(GeneratorConfig {
-                share: 0.5,
+                share: DEFAULT_GENERATED_SHARE,
                 ..GeneratorConfig::default()
             }),
         }

@@ -167,7 +167,7 @@ impl GeneratorConfig {
         for i in 0..parts {
             let at = long * (i as f32 + 1.0) / (parts as f32 + 1.0) + rng.random_range(-0.5..=0.5);
             let doors = rng.random_range(1..=2usize);
-            let line = self.wall_with_doors(rng, across, doors);
+            let line = self.pieces_with_doors(rng, (0.0, across), doors);
             for (a, b) in line {
                 walls.push(if vertical {
                     Segment::new([at, a], [at, b])
@@ -196,11 +196,6 @@ impl GeneratorConfig {
                 });
             }
         }
-    }
-
-    /// Pieces of a wall spanning `0..across` with `doors` doorways.
-    fn wall_with_doors(&self, rng: &mut StdRng, across: f32, doors: usize) -> Vec<(f32, f32)> {
-        self.pieces_with_doors(rng, (0.0, across), doors)
     }
 
     /// Splits `span` into wall pieces around `doors` doorways placed at random, none closer

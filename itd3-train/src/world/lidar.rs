@@ -41,11 +41,6 @@ impl Lidar {
         }
     }
 
-    /// Returns per turn.
-    pub fn rays(&self) -> usize {
-        self.dirs.len()
-    }
-
     /// Bearing step between consecutive rays (rad); ray 0 points straight ahead.
     pub fn increment(&self) -> f32 {
         self.increment
@@ -72,17 +67,20 @@ impl Lidar {
         ranges.fill(f32::INFINITY);
         let o = pose.position;
         for w in walls {
-            if w.distance_to(o) > reach {
+            let d = w.distance_to(o);
+            if d > reach {
                 continue;
             }
-            let span = segment_span(w, o, pose.heading);
+            let span = segment_span(w, o, d, pose.heading);
             self.sweep(span, reach, ranges, |dir| w.ray_hit(o, dir));
         }
         for c in circles {
-            if c.distance_to(o) > reach {
+            let v = c.center - o;
+            let d = v.norm();
+            if d - c.radius > reach {
                 continue;
             }
-            let span = circle_span(c, o, pose.heading);
+            let span = circle_span(c, v, d, pose.heading);
             self.sweep(span, reach, ranges, |dir| c.ray_hit(o, dir));
         }
     }
@@ -136,8 +134,8 @@ impl Lidar {
     }
 }
 
-/// Angle in `[0, 2π)`.
-fn unwrap(a: f32) -> f32 {
+/// Angle in `[0, 2π)` (`rem_euclid` can round up to 2π itself).
+fn wrap_positive(a: f32) -> f32 {
     let a = a.rem_euclid(TAU);
     if a >= TAU {
         0.0
@@ -146,10 +144,10 @@ fn unwrap(a: f32) -> f32 {
     }
 }
 
-/// The bearings (robot frame) a segment subtends from `o`: `(start, width)` counter-clockwise,
-/// or `None` when `o` is on it (every ray may hit).
-fn segment_span(w: &Segment, o: Point2<f32>, heading: f32) -> Option<(f32, f32)> {
-    if w.distance_to(o) < 1e-4 {
+/// The bearings (robot frame) a segment `distance` away subtends from `o`: `(start, width)`
+/// counter-clockwise, or `None` when `o` is on it (every ray may hit).
+fn segment_span(w: &Segment, o: Point2<f32>, distance: f32, heading: f32) -> Option<(f32, f32)> {
+    if distance < 1e-4 {
         return None;
     }
     let (a, b) = (w.from - o, w.to - o);
@@ -161,19 +159,18 @@ fn segment_span(w: &Segment, o: Point2<f32>, heading: f32) -> Option<(f32, f32)>
     } else {
         (tb, -delta)
     };
-    Some((unwrap(start), width))
+    Some((wrap_positive(start), width))
 }
 
-/// The bearings (robot frame) a circle subtends from `o`, or `None` when `o` is inside it.
-fn circle_span(c: &Circle, o: Point2<f32>, heading: f32) -> Option<(f32, f32)> {
-    let v = c.center - o;
-    let d = v.norm();
+/// The bearings (robot frame) a circle subtends from a point at offset `v = centre − point`,
+/// `d = |v|`, or `None` when the point is inside it.
+fn circle_span(c: &Circle, v: Vector2<f32>, d: f32, heading: f32) -> Option<(f32, f32)> {
     if d <= c.radius * 1.0001 + 1e-4 {
         return None;
     }
     let half = (c.radius / d).min(1.0).asin();
     let centre = v.y.atan2(v.x) - heading;
-    Some((unwrap(centre - half), 2.0 * half))
+    Some((wrap_positive(centre - half), 2.0 * half))
 }
 
 #[cfg(test)]

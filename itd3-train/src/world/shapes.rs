@@ -52,9 +52,9 @@ impl Segment {
         (t >= 0.0 && (0.0..=1.0).contains(&s)).then_some(t)
     }
 
-    /// Distance from a point to the closest point of the segment.
+    /// The point of the segment closest to `p`.
     #[inline]
-    pub fn distance_to(&self, p: Point2<f32>) -> f32 {
+    pub fn closest_point(&self, p: Point2<f32>) -> Point2<f32> {
         let e = self.to - self.from;
         let len2 = e.norm_squared();
         let s = if len2 > 0.0 {
@@ -62,7 +62,13 @@ impl Segment {
         } else {
             0.0
         };
-        (p - (self.from + e * s)).norm()
+        self.from + e * s
+    }
+
+    /// Distance from a point to the closest point of the segment.
+    #[inline]
+    pub fn distance_to(&self, p: Point2<f32>) -> f32 {
+        (p - self.closest_point(p)).norm()
     }
 
     /// Length (m).
