@@ -43,8 +43,8 @@ impl Exportable for Itd3 {
         let c = self.config();
         ModelSpec {
             arch: Arch::Itd3,
-            obs_dim: self.actor_net.l0.inp,
-            act_dim: self.actor_net.l3.out,
+            obs_dim: self.nets.actor.l0.inp,
+            act_dim: self.nets.actor.l3.out,
             hidden: c.td3.hidden,
             latent: c.latent,
         }
@@ -117,11 +117,13 @@ pub fn policy_from_file(bytes: &[u8]) -> Result<Box<dyn Policy + Send>, WeightEr
                 ..Itd3Config::default()
             };
             let mut a = Itd3::new(m.obs_dim, m.act_dim, cfg, 0, 1);
-            let e = &a.ep_net.encoder;
-            for (i, l) in [e.l1, e.l2, e.l3].iter().enumerate() {
-                fill(i, l, &mut a.ep.params)?;
+            let e = a.nets.ep.encoder;
+            if let Some(ep) = &mut a.latent {
+                for (i, l) in [e.l1, e.l2, e.l3].iter().enumerate() {
+                    fill(i, l, &mut ep.params)?;
+                }
             }
-            for (i, l) in a.actor_net.layers().iter().enumerate() {
+            for (i, l) in a.nets.actor.layers().iter().enumerate() {
                 fill(3 + i, l, &mut a.actor.params)?;
             }
             Box::new(a)

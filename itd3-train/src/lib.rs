@@ -6,6 +6,7 @@
 pub mod adam;
 pub mod agent;
 pub mod compare;
+pub mod core;
 pub mod env;
 pub mod eval;
 pub mod export;

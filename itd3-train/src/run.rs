@@ -25,7 +25,8 @@ use crate::itd3::{Itd3, Itd3Config};
 use crate::nn::Linear;
 use crate::replay::{Batch, ReplayBuffer};
 use crate::seeds::EpisodeSet;
-use crate::td3::{AgentState, Td3};
+use crate::core::AgentState;
+use crate::td3::Td3;
 use crate::train::{LoopState, MetricsRow, TrainConfig};
 use crate::world::{GeneratorConfig, NavWorld, WorldConfig, WorldError};
 

@@ -1,16 +1,15 @@
-//! TD3 (Fujimoto, van Hoof, Meger 2018), exactly as docs/design.md §3: clipped double-Q, target policy
-//! smoothing, delayed policy and target updates.
+//! TD3 (Fujimoto, van Hoof, Meger 2018), exactly as docs/design.md §3: clipped double-Q, target
+//! policy smoothing, delayed policy and target updates. The update itself is the shared
+//! [`ActorCritic`] core; this module gives it TD3's networks, plain MLPs on `s` and `[s, a]`.
 
 use faer::Par;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
-use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-use crate::adam::{soft_update, Adam};
-use crate::agent::{Agent, Policy, UpdateStats};
+use crate::core::{ActorCritic, InitialParams, Networks, Weights};
 use crate::nn::{Mlp, MlpTape, OutputActivation, ParamLayout};
-use crate::replay::{split_rows, Batch};
+use crate::replay::Batch;
 use crate::seeds::Stream;
 
 /// TD3's hyper-parameters (defaults: docs/design.md §3).
@@ -60,287 +59,132 @@ impl Default for Td3Config {
     }
 }
 
-/// A network's parameters, target copy and optimiser, in one flat layout (gradients live in
-/// the batch shards, in the same layout).
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct Trainable {
-    /// Parameters.
-    pub params: Vec<f32>,
-    /// Target copy (soft-updated).
-    pub target: Vec<f32>,
-    /// Optimiser state.
-    pub adam: Adam,
-}
-
-impl Trainable {
-    /// Initialised parameters, target equal to them, fresh optimiser.
-    pub fn new(params: Vec<f32>, lr: f32) -> Self {
-        Self {
-            target: params.clone(),
-            adam: Adam::new(params.len(), lr),
-            params,
-        }
-    }
-
-    /// An Adam step on the sum `grad(0) + … + grad(count − 1)` of the shards' gradients, on
-    /// `threads` threads.
-    pub fn step_with<'g>(
-        &mut self,
-        count: usize,
-        grad: impl Fn(usize) -> &'g [f32] + Sync,
-        threads: usize,
-    ) {
-        self.adam
-            .step_summed(&mut self.params, count, grad, threads);
-    }
-
-    /// Soft update of the target copy, on `threads` threads.
-    pub fn update_target(&mut self, tau: f32, threads: usize) {
-        soft_update(&mut self.target, &self.params, tau, threads);
-    }
-}
-
-/// An agent's learnable state: every network (parameters, target, optimiser), the update
-/// count (which seeds the target noise) and, for ITD3, the intrinsic reward's running maximum.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct AgentState {
-    /// Networks in a fixed order (TD3: actor, critics; ITD3: encoder/predictor, actor, critics).
-    pub nets: Vec<Trainable>,
-    /// Updates done.
-    pub updates: u64,
-    /// ITD3's running maximum `M` of the predictor error (0 for TD3).
-    pub intrinsic_max: f32,
-}
-
-/// Refuses a restored network whose parameters, target or optimiser moments differ in size
-/// from the configured network's.
-pub fn check_len(restored: &Trainable, current: &Trainable) -> Result<(), String> {
-    let want = current.params.len();
-    let (m, v) = restored.adam.moment_lens();
-    for (what, len) in [
-        ("parameters", restored.params.len()),
-        ("target parameters", restored.target.len()),
-        ("Adam first moments", m),
-        ("Adam second moments", v),
-    ] {
-        if len != want {
-            return Err(format!(
-                "checkpoint network has {len} {what}, the configuration gives {want}"
-            ));
-        }
-    }
-    Ok(())
-}
-
 /// Copies `s: (B, n)` and `a: (B, m)` into `sa: (B, n + m)`: the critic's input `[s, a]`.
-pub fn concat_columns(sa: &mut [f32], s: &[f32], a: &[f32]) {
+fn concat_columns(sa: &mut [f32], s: &[f32], a: &[f32]) {
     let (left, right) = sa.split_at_mut(s.len());
     left.copy_from_slice(s);
     right[..a.len()].copy_from_slice(a);
 }
 
-/// Runs `f` on every shard, in parallel when there is more than one.
-pub fn for_each_shard<S: Send>(shards: &mut [S], f: impl Fn(&mut S) + Sync + Send) {
-    if shards.len() > 1 {
-        use rayon::prelude::*;
-        shards.par_iter_mut().for_each(f);
-    } else {
-        shards.iter_mut().for_each(f);
-    }
+/// TD3's networks: the actor `s → h → h → m` (tanh) and two critics `[s, a] → h → h → 1`.
+pub struct PlainNets {
+    /// The actor's shape.
+    pub actor: Mlp,
+    /// Each critic's shape.
+    pub critic: Mlp,
 }
 
-/// The networks' shapes, shared read-only by all shards.
-struct Nets {
-    actor: Mlp,
-    critic: Mlp,
-}
-
-/// One thread's slice of the batch, with its own activations and gradients. Gradients are
-/// normalised by the full batch size, so summing the shards' gives the full-batch gradient.
-struct Shard {
-    batch: Batch,
-    /// Target-policy noise for these rows: `(b, m)`.
-    noise: Vec<f32>,
-    actor_tape: MlpTape<f32>,
-    critic_tapes: [MlpTape<f32>; 2],
+/// One shard's activations for [`PlainNets`].
+pub struct PlainTapes {
+    actor: MlpTape<f32>,
+    critics: [MlpTape<f32>; 2],
     /// Critic input `[s, a]`: `(b, n + m)`, and its gradient.
     sa: Vec<f32>,
     dsa: Vec<f32>,
-    /// TD target `(b)` and the critics' output gradients.
-    y: Vec<f32>,
-    dq: [Vec<f32>; 2],
-    critic_grads: [Vec<f32>; 2],
-    actor_grad: Vec<f32>,
-    /// Sums over the shard's rows: squared errors of each critic, Q₁, y, Q₁(s, π(s)); max Q₁.
-    sq_err: [f32; 2],
-    q_sum: f32,
-    y_sum: f32,
-    q_max: f32,
-    actor_q_sum: f32,
 }
 
-impl Shard {
-    fn new(
-        nets: &Nets,
-        rows: usize,
-        n: usize,
-        m: usize,
-        critic_len: usize,
-        actor_len: usize,
-    ) -> Self {
-        Self {
-            batch: Batch::new(rows, n, m),
-            noise: vec![0.0; rows * m],
-            actor_tape: MlpTape::new(&nets.actor, rows),
-            critic_tapes: [
-                MlpTape::new(&nets.critic, rows),
-                MlpTape::new(&nets.critic, rows),
+impl Networks for PlainNets {
+    type Tapes = PlainTapes;
+    type Whole = ();
+
+    fn tapes(&self, rows: usize) -> PlainTapes {
+        let width = rows * self.critic.in_dim();
+        PlainTapes {
+            actor: MlpTape::new(&self.actor, rows),
+            critics: [
+                MlpTape::new(&self.critic, rows),
+                MlpTape::new(&self.critic, rows),
             ],
-            sa: vec![0.0; rows * (n + m)],
-            dsa: vec![0.0; rows * (n + m)],
-            y: vec![0.0; rows],
-            dq: [vec![0.0; rows], vec![0.0; rows]],
-            critic_grads: [vec![0.0; critic_len], vec![0.0; critic_len]],
-            actor_grad: vec![0.0; actor_len],
-            sq_err: [0.0; 2],
-            q_sum: 0.0,
-            y_sum: 0.0,
-            q_max: f32::NEG_INFINITY,
-            actor_q_sum: 0.0,
+            sa: vec![0.0; width],
+            dsa: vec![0.0; width],
         }
     }
 
-    /// Steps 1-3 of the update on this shard: target actions, TD targets, critic gradients.
-    fn critic_phase(
-        &mut self,
-        nets: &Nets,
-        actor: &Trainable,
-        critics: &[Trainable; 2],
-        cfg: &Td3Config,
-        full: usize,
-    ) {
-        let (b, n) = (self.batch.rows, self.batch.obs.len() / self.batch.rows);
-        let seq = Par::Seq;
-        // 1. Target action a' = clip(π_targ(s') + clip(ε, −c, c), −1, 1).
-        nets.actor.forward(
-            &actor.target,
-            &self.batch.next_obs,
-            &mut self.actor_tape,
-            seq,
-        );
-        let (s_part, a_part) = self.sa.split_at_mut(b * n);
-        s_part.copy_from_slice(&self.batch.next_obs);
-        for ((dst, &a), &eps) in a_part
-            .iter_mut()
-            .zip(self.actor_tape.output())
-            .zip(&self.noise)
-        {
-            *dst = (a + eps).clamp(-1.0, 1.0);
-        }
-        // 2. TD target y = r + γ (1 − terminal) min_i Q_targ,i(s', a').
-        for (c, tape) in critics.iter().zip(&mut self.critic_tapes) {
-            nets.critic.forward(&c.target, &self.sa, tape, seq);
-        }
-        let (q1t, q2t) = (self.critic_tapes[0].output(), self.critic_tapes[1].output());
-        for i in 0..b {
-            let min_q = q1t[i].min(q2t[i]);
-            self.y[i] = self.batch.rew[i] + cfg.gamma * (1.0 - self.batch.terminal[i]) * min_q;
-        }
-        // 3. Critic regression: gradient of mean_B (Q_i(s, a) − y)² for each critic.
-        concat_columns(&mut self.sa, &self.batch.obs, &self.batch.act);
-        let scale = 2.0 / full as f32;
-        for (i, critic) in critics.iter().enumerate() {
-            let tape = &mut self.critic_tapes[i];
-            nets.critic.forward(&critic.params, &self.sa, tape, seq);
-            let mut sq = 0.0;
-            for ((d, &q), &y) in self.dq[i].iter_mut().zip(tape.output()).zip(&self.y) {
-                sq += (q - y) * (q - y);
-                *d = scale * (q - y);
-            }
-            self.sq_err[i] = sq;
-            self.critic_grads[i].fill(0.0);
-            nets.critic.backward(
-                &critic.params,
-                Some(&mut self.critic_grads[i]),
-                &self.sa,
-                tape,
-                &self.dq[i],
-                None,
-                seq,
-            );
-        }
-        let q1 = self.critic_tapes[0].output();
-        self.q_sum = q1.iter().sum();
-        self.q_max = q1.iter().fold(f32::NEG_INFINITY, |a, &q| a.max(q));
-        self.y_sum = self.y.iter().sum();
+    fn whole(&self, _rows: usize) {}
+
+    fn obs_dim(&self) -> usize {
+        self.actor.in_dim()
     }
 
-    /// Step 4 on this shard: gradient of `−mean_B Q₁(s, π(s)) + c · mean u²` in the actor's parameters.
-    fn actor_phase(
-        &mut self,
-        nets: &Nets,
-        actor: &Trainable,
-        critic1: &Trainable,
-        full: usize,
-        penalty: f32,
+    fn act_dim(&self) -> usize {
+        self.actor.out_dim()
+    }
+
+    fn latents(&self, _: &Weights<'_>, _: &Batch, _: &mut PlainTapes, _: &mut [f32]) {}
+
+    fn target_action(&self, w: &Weights<'_>, next_obs: &[f32], t: &mut PlainTapes, out: &mut [f32]) {
+        self.actor.forward(w.actor, next_obs, &mut t.actor, Par::Seq);
+        out.copy_from_slice(t.actor.output());
+    }
+
+    fn target_values(
+        &self,
+        w: &Weights<'_>,
+        next_obs: &[f32],
+        next_action: &[f32],
+        t: &mut PlainTapes,
+        q: [&mut [f32]; 2],
     ) {
-        let (b, n) = (self.batch.rows, self.batch.obs.len() / self.batch.rows);
-        let seq = Par::Seq;
-        nets.actor
-            .forward(&actor.params, &self.batch.obs, &mut self.actor_tape, seq);
-        concat_columns(&mut self.sa, &self.batch.obs, self.actor_tape.output());
-        let tape = &mut self.critic_tapes[0];
-        nets.critic.forward(&critic1.params, &self.sa, tape, seq);
-        self.actor_q_sum = tape.output().iter().sum();
-        // ∂(−mean Q)/∂Q = −1/B; the critic's parameters get no gradient here.
-        self.dq[0].fill(-1.0 / full as f32);
-        self.dsa.fill(0.0);
-        nets.critic.backward(
-            &critic1.params,
-            None,
-            &self.sa,
-            tape,
-            &self.dq[0],
-            Some(&mut self.dsa),
-            seq,
-        );
-        self.actor_grad.fill(0.0);
-        // c · mean over the full batch and the action dimensions
-        let m = nets.actor.out_dim();
-        nets.actor.backward_with_penalty(
-            &actor.params,
-            Some(&mut self.actor_grad),
-            &self.batch.obs,
-            &mut self.actor_tape,
-            &self.dsa[b * n..],
-            penalty / (full * m) as f32,
-            None,
-            seq,
-        );
+        concat_columns(&mut t.sa, next_obs, next_action);
+        for ((critic, tape), q) in w.critics.iter().zip(&mut t.critics).zip(q) {
+            self.critic.forward(critic, &t.sa, tape, Par::Seq);
+            q.copy_from_slice(tape.output());
+        }
+    }
+
+    fn latent_loss(&self, _: &mut [&mut PlainTapes], _: &mut (), _: usize, _: Par) -> Option<f32> {
+        None
+    }
+
+    fn critic_value(&self, critic: &[f32], i: usize, rows: &Batch, t: &mut PlainTapes, q: &mut [f32]) {
+        concat_columns(&mut t.sa, &rows.obs, &rows.act);
+        self.critic.forward(critic, &t.sa, &mut t.critics[i], Par::Seq);
+        q.copy_from_slice(t.critics[i].output());
+    }
+
+    fn critic_gradient(&self, critic: &[f32], i: usize, t: &mut PlainTapes, dq: &[f32], g: &mut [f32]) {
+        let tape = &mut t.critics[i];
+        self.critic
+            .backward(critic, Some(g), &t.sa, tape, dq, None, Par::Seq);
+    }
+
+    fn latent_gradient(&self, _: &[f32], _: &Batch, _: &mut PlainTapes, _: &mut [f32]) {}
+
+    fn policy_value(&self, w: &Weights<'_>, obs: &[f32], t: &mut PlainTapes, q: &mut [f32]) {
+        self.actor.forward(w.actor, obs, &mut t.actor, Par::Seq);
+        concat_columns(&mut t.sa, obs, t.actor.output());
+        let tape = &mut t.critics[0];
+        self.critic.forward(w.critics[0], &t.sa, tape, Par::Seq);
+        q.copy_from_slice(tape.output());
+    }
+
+    fn policy_gradient(
+        &self,
+        w: &Weights<'_>,
+        obs: &[f32],
+        t: &mut PlainTapes,
+        dq: &[f32],
+        c: f32,
+        g: &mut [f32],
+    ) {
+        t.dsa.fill(0.0);
+        let tape = &mut t.critics[0];
+        self.critic
+            .backward(w.critics[0], None, &t.sa, tape, dq, Some(&mut t.dsa), Par::Seq);
+        // ∂Q/∂a is the action block of ∂Q/∂[s, a]
+        let da = &t.dsa[obs.len()..];
+        self.actor
+            .backward_with_penalty(w.actor, Some(g), obs, &mut t.actor, da, c, None, Par::Seq);
+    }
+
+    fn act(&self, w: &Weights<'_>, obs: &[f32], t: &mut PlainTapes, action: &mut [f32]) {
+        self.actor.forward(w.actor, obs, &mut t.actor, Par::Seq);
+        action.copy_from_slice(t.actor.output());
     }
 }
 
-/// The TD3 learner. Each update splits the batch into one shard per thread; shards compute
-/// their gradients in parallel (every matmul single-threaded, which uses cores far better than
-/// splitting small matmuls), and the summed gradient takes one Adam step. Results are
-/// deterministic for a given seed and thread count.
-pub struct Td3 {
-    cfg: Td3Config,
-    obs_dim: usize,
-    act_dim: usize,
-    nets: Nets,
-    /// Actor parameters and state.
-    pub actor: Trainable,
-    /// Both critics' parameters and state.
-    pub critics: [Trainable; 2],
-    /// Updates done.
-    pub updates: u64,
-    /// Seed of the target-noise stream (drawn per update from `(seed, updates)`).
-    seed: u64,
-    act_tape: MlpTape<f32>,
-    noise: Vec<f32>,
-    shards: Vec<Shard>,
-}
+/// The TD3 learner.
+pub type Td3 = ActorCritic<PlainNets>;
 
 impl Td3 {
     /// A freshly initialised learner; `seed` fixes initial weights and target noise; the batch
@@ -349,88 +193,36 @@ impl Td3 {
         let mut rng = StdRng::seed_from_u64(crate::seeds::stream(seed, Stream::Init, 0));
         let h = cfg.hidden;
         let mut actor_layout = ParamLayout::new();
-        let actor_net = Mlp::new(
+        let actor = Mlp::new(
             &mut actor_layout,
             &[obs_dim, h, h, act_dim],
             OutputActivation::Tanh,
         );
         let mut critic_layout = ParamLayout::new();
-        let critic_net = Mlp::new(
+        let critic = Mlp::new(
             &mut critic_layout,
             &[obs_dim + act_dim, h, h, 1],
             OutputActivation::Identity,
         );
-        let mut init = |net: &Mlp, n: usize, lr: f32| {
+        let mut init = |net: &Mlp, n: usize| {
             let mut p = vec![0.0f32; n];
             net.init(&mut p, &mut rng);
-            Trainable::new(p, lr)
+            p
         };
-        let actor = init(&actor_net, actor_layout.len(), cfg.actor_lr);
-        let critics = [
-            init(&critic_net, critic_layout.len(), cfg.critic_lr),
-            init(&critic_net, critic_layout.len(), cfg.critic_lr),
-        ];
-        let nets = Nets {
-            actor: actor_net,
-            critic: critic_net,
+        let init = InitialParams {
+            latent: None,
+            actor: init(&actor, actor_layout.len()),
+            critics: [
+                init(&critic, critic_layout.len()),
+                init(&critic, critic_layout.len()),
+            ],
         };
-        let shards = split_rows(cfg.batch_size, threads)
-            .into_iter()
-            .map(|(_, rows)| {
-                Shard::new(
-                    &nets,
-                    rows,
-                    obs_dim,
-                    act_dim,
-                    critic_layout.len(),
-                    actor_layout.len(),
-                )
-            })
-            .collect();
-        Self {
-            act_tape: MlpTape::new(&nets.actor, 1),
-            noise: vec![0.0; cfg.batch_size * act_dim],
-            shards,
-            nets,
-            cfg,
-            obs_dim,
-            act_dim,
-            actor,
-            critics,
-            updates: 0,
-            seed,
-        }
+        ActorCritic::from_parts(PlainNets { actor, critic }, init, cfg, None, seed, threads)
     }
 
     /// The configuration.
     pub fn config(&self) -> &Td3Config {
-        &self.cfg
-    }
-
-    /// Everything an update depends on, for checkpoints.
-    pub fn snapshot(&self) -> AgentState {
-        AgentState {
-            nets: [&self.actor, &self.critics[0], &self.critics[1]]
-                .map(Clone::clone)
-                .to_vec(),
-            updates: self.updates,
-            intrinsic_max: 0.0,
-        }
-    }
-
-    /// Restores a [`Self::snapshot`] of an agent built with the same configuration.
-    pub fn restore(&mut self, state: AgentState) -> Result<(), String> {
-        let [actor, c0, c1]: [Trainable; 3] = state
-            .nets
-            .try_into()
-            .map_err(|_| "not a TD3 checkpoint".to_string())?;
-        check_len(&actor, &self.actor)?;
-        check_len(&c0, &self.critics[0])?;
-        check_len(&c1, &self.critics[1])?;
-        self.actor = actor;
-        self.critics = [c0, c1];
-        self.updates = state.updates;
-        Ok(())
+        self.td3_config()
     }
 
     /// The actor's network shape.
@@ -444,97 +236,10 @@ impl Td3 {
     }
 }
 
-impl Policy for Td3 {
-    fn act(&mut self, obs: &[f32], action: &mut [f32]) {
-        self.nets.actor.forward(
-            &self.actor.params,
-            &obs[..self.obs_dim],
-            &mut self.act_tape,
-            Par::Seq,
-        );
-        action[..self.act_dim].copy_from_slice(self.act_tape.output());
-    }
-}
-
-impl Agent for Td3 {
-    fn batch_size(&self) -> usize {
-        self.cfg.batch_size
-    }
-
-    fn update(&mut self, batch: &Batch) -> UpdateStats {
-        let cfg = self.cfg;
-        let full = batch.rows;
-        debug_assert_eq!(full, cfg.batch_size);
-
-        // Target-policy noise ε ~ N(0, σ) for the whole batch, drawn in one stream so that the
-        // result does not depend on the number of shards.
-        let normal = Normal::new(0.0f32, cfg.policy_noise).expect("policy_noise is finite and ≥ 0");
-        let mut rng = StdRng::seed_from_u64(crate::seeds::stream(
-            self.seed,
-            Stream::TargetNoise,
-            self.updates,
-        ));
-        for e in &mut self.noise {
-            *e = normal
-                .sample(&mut rng)
-                .clamp(-cfg.noise_clip, cfg.noise_clip);
-        }
-        let m = self.act_dim;
-        let mut start = 0;
-        for shard in &mut self.shards {
-            batch.copy_rows_into(start, &mut shard.batch);
-            let rows = shard.batch.rows;
-            for j in 0..m {
-                shard.noise[j * rows..(j + 1) * rows]
-                    .copy_from_slice(&self.noise[j * full + start..j * full + start + rows]);
-            }
-            start += rows;
-        }
-
-        // Steps 1-3 in parallel over shards, then one Adam step per critic.
-        let Td3 {
-            nets,
-            actor,
-            critics,
-            shards,
-            ..
-        } = self;
-        for_each_shard(shards, |s| s.critic_phase(nets, actor, critics, &cfg, full));
-        let threads = shards.len();
-        for (i, c) in critics.iter_mut().enumerate() {
-            c.step_with(threads, |k| &shards[k].critic_grads[i], threads);
-        }
-        let sum = |shards: &[Shard], f: fn(&Shard) -> f32| shards.iter().map(f).sum::<f32>();
-        let mut stats = UpdateStats {
-            critic_loss: 0.5 * (sum(shards, |s| s.sq_err[0]) + sum(shards, |s| s.sq_err[1]))
-                / full as f32,
-            q_mean: sum(shards, |s| s.q_sum) / full as f32,
-            target_q_mean: sum(shards, |s| s.y_sum) / full as f32,
-            q_max: shards.iter().fold(f32::NEG_INFINITY, |a, s| a.max(s.q_max)),
-            ..UpdateStats::default()
-        };
-
-        // 4. Every `policy_delay` updates: actor ascent on the updated Q₁, then the targets.
-        self.updates += 1;
-        if self.updates.is_multiple_of(cfg.policy_delay as u64) {
-            let critic1 = &critics[0];
-            for_each_shard(shards, |s| {
-                s.actor_phase(nets, actor, critic1, full, cfg.saturation_penalty)
-            });
-            actor.step_with(threads, |k| &shards[k].actor_grad, threads);
-            stats.actor_loss = Some(-sum(shards, |s| s.actor_q_sum) / full as f32);
-            actor.update_target(cfg.tau, threads);
-            for c in critics.iter_mut() {
-                c.update_target(cfg.tau, threads);
-            }
-        }
-        stats
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::agent::Agent;
     use crate::nn::gradcheck::{assert_gradients_close, numeric_gradient};
 
     #[test]
@@ -551,7 +256,7 @@ mod tests {
         let e = agent.restore(state).unwrap_err();
         assert!(e.contains("parameters"), "{e}");
         let mut state = agent.snapshot();
-        state.nets[1].adam = Adam::new(3, 3e-4);
+        state.nets[1].adam = crate::adam::Adam::new(3, 3e-4);
         let e = agent.restore(state).unwrap_err();
         assert!(e.contains("Adam first moments"), "{e}");
         let mut state = agent.snapshot();

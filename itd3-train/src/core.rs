@@ -1,0 +1,600 @@
+//! The actor-critic core that TD3 and ITD3 share (docs/design.md §3): clipped double-Q, target
+//! policy smoothing, delayed policy and target updates, one snapshot format and one parallel
+//! strategy. What the two algorithms differ in, the networks and ITD3's latent parts, is a
+//! [`Networks`] implementation: [`crate::td3::PlainNets`] or [`crate::itd3::LatentNets`].
+//!
+//! One update, in order (steps the networks leave empty are marked ITD3):
+//! 1. (ITD3) online latents `z_s = E(s)`, `ẑ = P(z_s, a)`, `z' = E(s')` and each row's
+//!    prediction error `e`;
+//! 2. target action `a' = clip(π_t(s') + clip(ε, −c, c), −1, 1)`, `ε ~ N(0, σ)`;
+//! 3. (ITD3) the intrinsic reward `β e / (M + 1e-8)` with `M ← max(ρ M, max e)`, added to `r`;
+//! 4. TD target `y = R + γ (1 − terminal) min_i Q_t,i(s', a')`;
+//! 5. (ITD3) the latent loss over the whole batch (the MMD term couples every row);
+//! 6. critic regression on `mean (Q_i(s, a) − y)²`, one Adam step per critic;
+//!    (ITD3) the latent loss's gradient, taken in the same pass;
+//! 7. every `policy_delay` updates, the actor ascends `Q₁(s, π(s))` (through the updated Q₁)
+//!    plus the saturation penalty, one Adam step;
+//! 8. (ITD3) one Adam step of the latent networks, last, so every earlier step saw the latents
+//!    as they were at the start of the update;
+//! 9. every `policy_delay` updates, every target copy moves by τ.
+//!
+//! **Parallel strategy:** the batch is split into one shard of rows per thread. Every per-row
+//! step runs on all shards at once, each matmul single-threaded (which uses small matmuls far
+//! better than splitting them); each shard's gradients are normalised by the full batch size,
+//! so their sum, taken inside the Adam step, is the full-batch gradient. The only whole-batch
+//! steps are the reductions between shard phases: the normaliser `M` and ITD3's MMD, whose
+//! matrix products faer runs on all threads. Results are deterministic for a given seed and
+//! thread count, and one thread gives the whole-batch update exactly.
+
+use faer::Par;
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use crate::adam::{soft_update, Adam};
+use crate::agent::{Agent, Policy, UpdateStats};
+use crate::replay::{split_rows, Batch};
+use crate::seeds::Stream;
+use crate::td3::Td3Config;
+
+/// Floor of the intrinsic reward's normaliser `M₀` and of its denominator.
+pub const INTRINSIC_EPS: f32 = 1e-8;
+
+/// A network's parameters, target copy and optimiser, in one flat layout (gradients live in
+/// the batch shards, in the same layout).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Trainable {
+    /// Parameters.
+    pub params: Vec<f32>,
+    /// Target copy (soft-updated).
+    pub target: Vec<f32>,
+    /// Optimiser state.
+    pub adam: Adam,
+}
+
+impl Trainable {
+    /// Initialised parameters, target equal to them, fresh optimiser.
+    pub fn new(params: Vec<f32>, lr: f32) -> Self {
+        Self {
+            target: params.clone(),
+            adam: Adam::new(params.len(), lr),
+            params,
+        }
+    }
+
+    /// Refuses a restored network whose parameters, target or optimiser moments differ in
+    /// size from this one's.
+    fn check_same_shape(&self, restored: &Trainable) -> Result<(), String> {
+        let want = self.params.len();
+        let (m, v) = restored.adam.moment_lens();
+        for (what, len) in [
+            ("parameters", restored.params.len()),
+            ("target parameters", restored.target.len()),
+            ("Adam first moments", m),
+            ("Adam second moments", v),
+        ] {
+            if len != want {
+                return Err(format!(
+                    "checkpoint network has {len} {what}, the configuration gives {want}"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// An agent's learnable state: every network (parameters, target, optimiser), the update
+/// count (which seeds the target noise) and, for ITD3, the intrinsic reward's normaliser.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct AgentState {
+    /// Networks in a fixed order (TD3: actor, critics; ITD3: encoder/predictor, actor, critics).
+    pub nets: Vec<Trainable>,
+    /// Updates done.
+    pub updates: u64,
+    /// ITD3's normaliser `M` of the predictor error (0 for TD3).
+    pub intrinsic_max: f32,
+}
+
+/// The curiosity bonus of ITD3 (docs/design.md §4): weight β and normaliser decay ρ.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Curiosity {
+    /// Weight β of the normalised prediction error.
+    pub beta: f32,
+    /// Per-update decay ρ of the normaliser `M ← max(ρ M, max e)` (1: a running maximum).
+    pub decay: f32,
+}
+
+/// One view of every network's parameters: the online ones or the target copies.
+#[derive(Clone, Copy)]
+pub struct Weights<'a> {
+    /// The latent networks' buffer (ITD3's encoder/predictor; empty for TD3).
+    pub latent: &'a [f32],
+    /// The actor's.
+    pub actor: &'a [f32],
+    /// Each critic's.
+    pub critics: [&'a [f32]; 2],
+}
+
+/// What distinguishes an algorithm inside the core: its actor and critics, and the latent
+/// networks that feed them (none for TD3). Every method works on one shard's rows and writes
+/// into that shard's [`Networks::Tapes`]; a method the algorithm has no use for does nothing.
+pub trait Networks: Sync {
+    /// One shard's activations and input gradients.
+    type Tapes: Send + Sync;
+    /// Buffers of the whole-batch latent step.
+    type Whole: Send;
+
+    /// Buffers for a shard of `rows` rows.
+    fn tapes(&self, rows: usize) -> Self::Tapes;
+    /// Buffers for the whole-batch step over `rows` rows.
+    fn whole(&self, rows: usize) -> Self::Whole;
+    /// Observation width `n`.
+    fn obs_dim(&self) -> usize;
+    /// Action width `m`.
+    fn act_dim(&self) -> usize;
+
+    /// Step 1: online latents of the shard's rows, and each row's prediction error into `err`.
+    fn latents(&self, online: &Weights<'_>, rows: &Batch, t: &mut Self::Tapes, err: &mut [f32]);
+    /// Step 2: the target policy's action `π_t(s')` into `next_action`.
+    fn target_action(
+        &self,
+        target: &Weights<'_>,
+        next_obs: &[f32],
+        t: &mut Self::Tapes,
+        next_action: &mut [f32],
+    );
+    /// Step 4: `Q_t,i(s', a')` of both target critics into `q`.
+    fn target_values(
+        &self,
+        target: &Weights<'_>,
+        next_obs: &[f32],
+        next_action: &[f32],
+        t: &mut Self::Tapes,
+        q: [&mut [f32]; 2],
+    );
+    /// Step 5 over all shards' tapes (in row order): the latent loss, with its gradients left
+    /// in the tapes; `full` is the batch size. `None` when there are no latent networks.
+    fn latent_loss(
+        &self,
+        tapes: &mut [&mut Self::Tapes],
+        whole: &mut Self::Whole,
+        full: usize,
+        par: Par,
+    ) -> Option<f32>;
+    /// Step 6: `Q_i(s, a)` of online critic `i` into `q`, kept on the tape for the backward pass.
+    fn critic_value(&self, critic: &[f32], i: usize, rows: &Batch, t: &mut Self::Tapes, q: &mut [f32]);
+    /// Step 6: adds critic `i`'s parameter gradient for `dq = ∂L/∂Q` into `g`.
+    fn critic_gradient(
+        &self,
+        critic: &[f32],
+        i: usize,
+        t: &mut Self::Tapes,
+        dq: &[f32],
+        g: &mut [f32],
+    );
+    /// Step 6: adds the latent loss's parameter gradient into `g`.
+    fn latent_gradient(&self, latent: &[f32], rows: &Batch, t: &mut Self::Tapes, g: &mut [f32]);
+    /// Step 7: `Q₁(s, π(s))` into `q`, kept on the tape.
+    fn policy_value(&self, online: &Weights<'_>, obs: &[f32], t: &mut Self::Tapes, q: &mut [f32]);
+    /// Step 7: adds the actor's gradient for `dq = ∂L/∂Q₁` plus the saturation penalty
+    /// `c Σ u²` on its pre-tanh outputs into `g`; no other network gets a gradient.
+    #[allow(clippy::too_many_arguments)]
+    fn policy_gradient(
+        &self,
+        online: &Weights<'_>,
+        obs: &[f32],
+        t: &mut Self::Tapes,
+        dq: &[f32],
+        c: f32,
+        g: &mut [f32],
+    );
+    /// The deterministic action `π(s)` for one observation, on a one-row tape.
+    fn act(&self, online: &Weights<'_>, obs: &[f32], t: &mut Self::Tapes, action: &mut [f32]);
+}
+
+/// One thread's rows of the batch, with their activations, gradients and partial sums.
+struct Shard<T> {
+    batch: Batch,
+    tapes: T,
+    /// Target-policy noise for these rows, then the target action `a'`: `(b, m)`.
+    noise: Vec<f32>,
+    next_action: Vec<f32>,
+    /// Prediction error (ITD3), then the reward `R` with its bonus: `(b)`.
+    err: Vec<f32>,
+    reward: Vec<f32>,
+    /// `Q_t,i(s', a')`, the TD target `y`, `Q` of the critic being fitted, `∂L/∂Q`: `(b)`.
+    target_q: [Vec<f32>; 2],
+    y: Vec<f32>,
+    q: Vec<f32>,
+    dq: Vec<f32>,
+    critic_grads: [Vec<f32>; 2],
+    actor_grad: Vec<f32>,
+    latent_grad: Vec<f32>,
+    /// Sums over the rows: squared errors of each critic, Q₁, y, bonus, Q₁(s, π(s)); max Q₁.
+    sq_err: [f32; 2],
+    q_sum: f32,
+    y_sum: f32,
+    q_max: f32,
+    bonus_sum: f32,
+    actor_q_sum: f32,
+}
+
+impl<T> Shard<T> {
+    fn new(tapes: T, rows: usize, n: usize, m: usize, lens: [usize; 3]) -> Self {
+        let [latent, actor, critic] = lens;
+        let col = || vec![0.0; rows];
+        Self {
+            batch: Batch::new(rows, n, m),
+            tapes,
+            noise: vec![0.0; rows * m],
+            next_action: vec![0.0; rows * m],
+            err: col(),
+            reward: col(),
+            target_q: [col(), col()],
+            y: col(),
+            q: col(),
+            dq: col(),
+            critic_grads: [vec![0.0; critic], vec![0.0; critic]],
+            actor_grad: vec![0.0; actor],
+            latent_grad: vec![0.0; latent],
+            sq_err: [0.0; 2],
+            q_sum: 0.0,
+            y_sum: 0.0,
+            q_max: f32::NEG_INFINITY,
+            bonus_sum: 0.0,
+            actor_q_sum: 0.0,
+        }
+    }
+}
+
+/// Runs `f` on every shard, in parallel when there is more than one.
+fn for_each_shard<S: Send>(shards: &mut [S], f: impl Fn(&mut S) + Sync + Send) {
+    if shards.len() > 1 {
+        use rayon::prelude::*;
+        shards.par_iter_mut().for_each(f);
+    } else {
+        shards.iter_mut().for_each(f);
+    }
+}
+
+/// The shared learner: TD3 is `ActorCritic<PlainNets>`, ITD3 `ActorCritic<LatentNets>`.
+pub struct ActorCritic<N: Networks> {
+    cfg: Td3Config,
+    curiosity: Option<Curiosity>,
+    /// The networks' shapes.
+    pub nets: N,
+    /// The latent networks' parameters and state (ITD3's encoder/predictor).
+    pub latent: Option<Trainable>,
+    /// Actor parameters and state.
+    pub actor: Trainable,
+    /// Both critics' parameters and state.
+    pub critics: [Trainable; 2],
+    /// Updates done.
+    pub updates: u64,
+    /// The normaliser `M` of the prediction error (training state: checkpointed).
+    pub intrinsic_max: f32,
+    /// Seed of the target-noise stream (drawn per update).
+    seed: u64,
+    target_noise: Normal<f32>,
+    noise: Vec<f32>,
+    shards: Vec<Shard<N::Tapes>>,
+    whole: N::Whole,
+    act_tapes: N::Tapes,
+}
+
+/// Initial parameters: the latent networks' (if any), the actor's, each critic's.
+pub struct InitialParams {
+    /// The latent buffer and its learning rate.
+    pub latent: Option<(Vec<f32>, f32)>,
+    /// The actor's.
+    pub actor: Vec<f32>,
+    /// Each critic's.
+    pub critics: [Vec<f32>; 2],
+}
+
+impl<N: Networks> ActorCritic<N> {
+    /// A learner over `nets` starting from `init`, its batch split across `threads` shards;
+    /// `seed` fixes the target noise.
+    pub fn from_parts(
+        nets: N,
+        init: InitialParams,
+        cfg: Td3Config,
+        curiosity: Option<Curiosity>,
+        seed: u64,
+        threads: usize,
+    ) -> Self {
+        let latent = init.latent.map(|(p, lr)| Trainable::new(p, lr));
+        let actor = Trainable::new(init.actor, cfg.actor_lr);
+        let [c0, c1] = init.critics;
+        let critics = [
+            Trainable::new(c0, cfg.critic_lr),
+            Trainable::new(c1, cfg.critic_lr),
+        ];
+        let (n, m) = (nets.obs_dim(), nets.act_dim());
+        let lens = [
+            latent.as_ref().map_or(0, |l| l.params.len()),
+            actor.params.len(),
+            critics[0].params.len(),
+        ];
+        let shards = split_rows(cfg.batch_size, threads.max(1))
+            .into_iter()
+            .map(|(_, rows)| Shard::new(nets.tapes(rows), rows, n, m, lens))
+            .collect();
+        // a validated configuration has a finite σ ≥ 0; anything else gets no noise
+        let no_noise = Normal::new(0.0, 0.0).expect("σ = 0 is a valid normal");
+        Self {
+            target_noise: Normal::new(0.0, cfg.policy_noise).unwrap_or(no_noise),
+            whole: nets.whole(cfg.batch_size),
+            act_tapes: nets.tapes(1),
+            noise: vec![0.0; cfg.batch_size * m],
+            shards,
+            nets,
+            cfg,
+            curiosity,
+            latent,
+            actor,
+            critics,
+            updates: 0,
+            intrinsic_max: INTRINSIC_EPS,
+            seed,
+        }
+    }
+
+    /// The TD3 hyper-parameters.
+    pub fn td3_config(&self) -> &Td3Config {
+        &self.cfg
+    }
+
+    /// The networks in checkpoint order: the latent networks (if any), actor, critics.
+    fn networks(&self) -> impl Iterator<Item = &Trainable> {
+        self.latent
+            .iter()
+            .chain([&self.actor, &self.critics[0], &self.critics[1]])
+    }
+
+    /// Everything an update depends on, for checkpoints.
+    pub fn snapshot(&self) -> AgentState {
+        AgentState {
+            nets: self.networks().cloned().collect(),
+            updates: self.updates,
+            intrinsic_max: if self.curiosity.is_some() {
+                self.intrinsic_max
+            } else {
+                0.0
+            },
+        }
+    }
+
+    /// Restores a [`Self::snapshot`] of an agent built with the same configuration.
+    pub fn restore(&mut self, state: AgentState) -> Result<(), String> {
+        let want = self.networks().count();
+        if state.nets.len() != want {
+            let kind = if self.latent.is_some() { "an ITD3" } else { "a TD3" };
+            return Err(format!(
+                "not {kind} checkpoint: it holds {} networks, {kind} agent has {want}",
+                state.nets.len()
+            ));
+        }
+        for (current, restored) in self.networks().zip(&state.nets) {
+            current.check_same_shape(restored)?;
+        }
+        let mut nets = state.nets.into_iter();
+        if let Some(latent) = &mut self.latent {
+            *latent = nets.next().expect("counted above");
+        }
+        self.actor = nets.next().expect("counted above");
+        self.critics = [
+            nets.next().expect("counted above"),
+            nets.next().expect("counted above"),
+        ];
+        self.updates = state.updates;
+        if self.curiosity.is_some() {
+            self.intrinsic_max = state.intrinsic_max;
+        }
+        Ok(())
+    }
+
+    /// Draws the target-policy noise of this update for the whole batch, in one stream so
+    /// that it does not depend on the number of shards, and hands each shard its rows.
+    fn draw_target_noise(&mut self) {
+        let (cfg, normal) = (&self.cfg, &self.target_noise);
+        let mut rng = StdRng::seed_from_u64(crate::seeds::stream(
+            self.seed,
+            Stream::TargetNoise,
+            self.updates,
+        ));
+        for e in &mut self.noise {
+            *e = normal.sample(&mut rng).clamp(-cfg.noise_clip, cfg.noise_clip);
+        }
+        let (full, m) = (cfg.batch_size, self.nets.act_dim());
+        let mut start = 0;
+        for shard in &mut self.shards {
+            let rows = shard.batch.rows;
+            for j in 0..m {
+                shard.noise[j * rows..(j + 1) * rows]
+                    .copy_from_slice(&self.noise[j * full + start..j * full + start + rows]);
+            }
+            start += rows;
+        }
+    }
+}
+
+fn online<'a>(latent: &'a Option<Trainable>, actor: &'a Trainable, critics: &'a [Trainable; 2]) -> Weights<'a> {
+    Weights {
+        latent: latent.as_ref().map_or(&[], |l| l.params.as_slice()),
+        actor: &actor.params,
+        critics: [&critics[0].params, &critics[1].params],
+    }
+}
+
+fn targets<'a>(latent: &'a Option<Trainable>, actor: &'a Trainable, critics: &'a [Trainable; 2]) -> Weights<'a> {
+    Weights {
+        latent: latent.as_ref().map_or(&[], |l| l.target.as_slice()),
+        actor: &actor.target,
+        critics: [&critics[0].target, &critics[1].target],
+    }
+}
+
+impl<N: Networks> Policy for ActorCritic<N> {
+    fn act(&mut self, obs: &[f32], action: &mut [f32]) {
+        let w = online(&self.latent, &self.actor, &self.critics);
+        let (n, m) = (self.nets.obs_dim(), self.nets.act_dim());
+        self.nets
+            .act(&w, &obs[..n], &mut self.act_tapes, &mut action[..m]);
+    }
+}
+
+impl<N: Networks> Agent for ActorCritic<N> {
+    fn batch_size(&self) -> usize {
+        self.cfg.batch_size
+    }
+
+    fn update(&mut self, batch: &Batch) -> UpdateStats {
+        let cfg = self.cfg;
+        let full = batch.rows;
+        debug_assert_eq!(full, cfg.batch_size);
+        self.draw_target_noise();
+        let mut start = 0;
+        for shard in &mut self.shards {
+            batch.copy_rows_into(start, &mut shard.batch);
+            start += shard.batch.rows;
+        }
+        let threads = self.shards.len();
+        let ActorCritic {
+            nets,
+            latent,
+            actor,
+            critics,
+            shards,
+            whole,
+            curiosity,
+            ..
+        } = self;
+        let nets = &*nets;
+
+        // Steps 1, 2 and the target critics of step 4, on every shard.
+        {
+            let (on, tg) = (online(latent, actor, critics), targets(latent, actor, critics));
+            for_each_shard(shards, |s| {
+                nets.latents(&on, &s.batch, &mut s.tapes, &mut s.err);
+                nets.target_action(&tg, &s.batch.next_obs, &mut s.tapes, &mut s.next_action);
+                for (a, &eps) in s.next_action.iter_mut().zip(&s.noise) {
+                    *a = (*a + eps).clamp(-1.0, 1.0);
+                }
+                let [q0, q1] = &mut s.target_q;
+                nets.target_values(&tg, &s.batch.next_obs, &s.next_action, &mut s.tapes, [q0, q1]);
+            });
+        }
+
+        // Step 3: the normaliser over the whole batch, then each row's reward.
+        let bonus = curiosity.map(|c| {
+            let batch_max = shards
+                .iter()
+                .flat_map(|s| &s.err)
+                .fold(0.0f32, |m, &e| m.max(e));
+            self.intrinsic_max = (c.decay * self.intrinsic_max)
+                .max(batch_max)
+                .max(INTRINSIC_EPS);
+            (c.beta, self.intrinsic_max + INTRINSIC_EPS)
+        });
+
+        // Step 5: the latent loss over the whole batch.
+        let latent_loss = {
+            let mut tapes: Vec<&mut N::Tapes> = shards.iter_mut().map(|s| &mut s.tapes).collect();
+            let par = if threads > 1 { Par::rayon(threads) } else { Par::Seq };
+            nets.latent_loss(&mut tapes, whole, full, par)
+        };
+
+        // Steps 3-4 (per row) and 6 on every shard, then one Adam step per network.
+        let scale = 2.0 / full as f32;
+        let latent_params = latent.as_ref().map(|l| l.params.as_slice());
+        for_each_shard(shards, |s| {
+            s.bonus_sum = 0.0;
+            for i in 0..s.batch.rows {
+                s.reward[i] = match bonus {
+                    Some((beta, denom)) => {
+                        let b = beta * (s.err[i] / denom);
+                        s.bonus_sum += b;
+                        s.batch.rew[i] + b
+                    }
+                    None => s.batch.rew[i],
+                };
+                let min_q = s.target_q[0][i].min(s.target_q[1][i]);
+                s.y[i] = s.reward[i] + cfg.gamma * (1.0 - s.batch.terminal[i]) * min_q;
+            }
+            for (i, critic) in critics.iter().enumerate() {
+                nets.critic_value(&critic.params, i, &s.batch, &mut s.tapes, &mut s.q);
+                let mut sq = 0.0;
+                for ((d, &q), &y) in s.dq.iter_mut().zip(&s.q).zip(&s.y) {
+                    sq += (q - y) * (q - y);
+                    *d = scale * (q - y);
+                }
+                s.sq_err[i] = sq;
+                if i == 0 {
+                    s.q_sum = s.q.iter().sum();
+                    s.q_max = s.q.iter().fold(f32::NEG_INFINITY, |a, &q| a.max(q));
+                }
+                s.critic_grads[i].fill(0.0);
+                nets.critic_gradient(&critic.params, i, &mut s.tapes, &s.dq, &mut s.critic_grads[i]);
+            }
+            s.y_sum = s.y.iter().sum();
+            if let Some(l) = latent_params {
+                s.latent_grad.fill(0.0);
+                nets.latent_gradient(l, &s.batch, &mut s.tapes, &mut s.latent_grad);
+            }
+        });
+        for (i, c) in critics.iter_mut().enumerate() {
+            c.adam
+                .step_summed(&mut c.params, threads, |k| &shards[k].critic_grads[i], threads);
+        }
+        let sum = |shards: &[Shard<N::Tapes>], f: fn(&Shard<N::Tapes>) -> f32| {
+            shards.iter().map(f).sum::<f32>() / full as f32
+        };
+        let mut stats = UpdateStats {
+            critic_loss: 0.5 * (sum(shards, |s| s.sq_err[0]) + sum(shards, |s| s.sq_err[1])),
+            q_mean: sum(shards, |s| s.q_sum),
+            target_q_mean: sum(shards, |s| s.y_sum),
+            q_max: shards.iter().fold(f32::NEG_INFINITY, |a, s| a.max(s.q_max)),
+            encoder_loss: latent_loss,
+            intrinsic_mean: bonus.map(|_| sum(shards, |s| s.bonus_sum)),
+            ..UpdateStats::default()
+        };
+
+        // Step 7, every `policy_delay` updates: actor ascent on the updated Q₁.
+        self.updates += 1;
+        let delayed = self.updates.is_multiple_of(cfg.policy_delay as u64);
+        if delayed {
+            // c · mean over the full batch and the action dimensions
+            let c = cfg.saturation_penalty / (full * nets.act_dim()) as f32;
+            let on = online(latent, actor, critics);
+            for_each_shard(shards, |s| {
+                nets.policy_value(&on, &s.batch.obs, &mut s.tapes, &mut s.q);
+                s.actor_q_sum = s.q.iter().sum();
+                // ∂(−mean Q)/∂Q = −1/B; the critic's parameters get no gradient here.
+                s.dq.fill(-1.0 / full as f32);
+                s.actor_grad.fill(0.0);
+                nets.policy_gradient(&on, &s.batch.obs, &mut s.tapes, &s.dq, c, &mut s.actor_grad);
+            });
+            actor
+                .adam
+                .step_summed(&mut actor.params, threads, |k| &shards[k].actor_grad, threads);
+            stats.actor_loss = Some(-sum(shards, |s| s.actor_q_sum));
+        }
+
+        // Step 8: the latent networks, last.
+        if let Some(l) = latent {
+            l.adam
+                .step_summed(&mut l.params, threads, |k| &shards[k].latent_grad, threads);
+        }
+
+        // Step 9: the delayed soft update of every target copy.
+        if delayed {
+            let [c0, c1] = critics;
+            for net in latent.iter_mut().chain([actor, c0, c1]) {
+                soft_update(&mut net.target, &net.params, cfg.tau, threads);
+            }
+        }
+        stats
+    }
+}
