@@ -1,41 +1,144 @@
-//! One TD3 update at batch 256 with the paper's widths (actor 29→256→256→2, critics
-//! 31→256→256→1), on one thread and on two. One update is about 0.44 GFLOP of matrix
-//! products (forward and backward of the actor and both critics and their targets).
+//! One update at batch 256, on one thread and on two, for the three configurations the
+//! trainer's speed is judged by: TD3 with the paper's widths, ITD3 with the paper's widths and
+//! ITD3 compact. Throughput is in FLOP of matrix products (criterion prints it as elem/s), so
+//! the figures read as GFLOP/s; the `faer_matmul` group measures faer's own f32 product at the
+//! shapes the updates use, in the same run, for the fraction of the machine's peak.
 
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, Par};
 use itd3_train::agent::Agent;
+use itd3_train::itd3::{Itd3, Itd3Config};
 use itd3_train::replay::Batch;
-use itd3_train::td3::{Td3, Td3Config};
+use itd3_train::td3::Td3;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
 const OBS: usize = 29;
+const ACT: usize = 2;
+const BATCH: usize = 256;
 
 fn random_batch(rows: usize) -> Batch {
     let mut rng = StdRng::seed_from_u64(0);
-    let mut b = Batch::new(rows, OBS, 2);
+    let mut b = Batch::new(rows, OBS, ACT);
     for v in [&mut b.obs, &mut b.act, &mut b.rew, &mut b.next_obs] {
         v.iter_mut().for_each(|x| *x = rng.random_range(-1.0..1.0));
     }
     b
 }
 
-fn bench_td3(c: &mut Criterion) {
-    let batch = random_batch(256);
-    let mut group = c.benchmark_group("td3_update_paper_b256");
-    group.throughput(Throughput::Elements(1));
-    group.sample_size(30);
-    for (name, threads) in [("1_thread", 1), ("2_threads", 2)] {
-        // as the trainer runs: inside a pool of exactly `threads` workers
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .expect("pool");
-        let mut agent = Td3::new(OBS, 2, Td3Config::default(), 0, threads);
-        group.bench_function(name, |b| b.iter(|| pool.install(|| agent.update(&batch))));
+/// FLOP of one dense layer's forward pass over the batch.
+fn layer(inp: usize, out: usize) -> f64 {
+    2.0 * (BATCH * inp * out) as f64
+}
+
+/// Matrix-product FLOP of one update, counting a backward pass as twice its forward pass
+/// (weights and inputs) or once (inputs only), and the delayed actor step at one update in two.
+fn update_flops(itd3: bool, h: usize, d: usize) -> f64 {
+    let (n, m) = (OBS, ACT);
+    if !itd3 {
+        let actor = layer(n, h) + layer(h, h) + layer(h, m);
+        let critic = layer(n + m, h) + layer(h, h) + layer(h, 1);
+        // actor: target, then (every other update) forward + backward
+        // critics: 2 target, 2 fits (forward + backward), Q₁ of the policy (forward + input grads)
+        return actor * (1.0 + 0.5 * 3.0) + critic * (2.0 + 2.0 * 3.0 + 0.5 * 2.0);
+    }
+    let enc = layer(n, h) + layer(h, h) + layer(h, d);
+    let pred = layer(d + m, h) + layer(h, h) + layer(h, d);
+    let actor = layer(n, h) + layer(h + d, h) + layer(h, h) + layer(h, m);
+    let critic = layer(n + m, h) + layer(h + 2 * d, h) + layer(h, h) + layer(h, 1);
+    // the MMD: three B×B×d Gram products forward, four backward
+    let mmd = 7.0 * 2.0 * (BATCH * BATCH * d) as f64;
+    enc * (3.0 + 2.0)
+        + pred * (2.0 + 2.0 + 0.5 * 2.0)
+        + actor * (1.0 + 0.5 * 3.0)
+        + critic * (2.0 + 2.0 * 3.0 + 0.5 * 2.0)
+        + mmd
+}
+
+fn bench_updates(c: &mut Criterion) {
+    let batch = random_batch(BATCH);
+    for (name, itd3, h, d) in [
+        ("td3_paper", false, 256, 256),
+        ("itd3_paper", true, 256, 256),
+        ("itd3_compact", true, 64, 64),
+    ] {
+        let mut group = c.benchmark_group(format!("update_{name}_b256"));
+        group.throughput(Throughput::Elements(update_flops(itd3, h, d) as u64));
+        group.sample_size(if h == 256 && itd3 { 10 } else { 30 });
+        for threads in [1, 2] {
+            // as the trainer runs: inside a pool of exactly `threads` workers
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            let mut cfg = Itd3Config::default();
+            cfg.td3.hidden = h;
+            cfg.latent = d;
+            let mut agent: Box<dyn Agent + Send> = if itd3 {
+                Box::new(Itd3::new(OBS, ACT, cfg, 0, threads))
+            } else {
+                Box::new(Td3::new(OBS, ACT, cfg.td3, 0, threads))
+            };
+            group.bench_function(BenchmarkId::new("threads", threads), |b| {
+                b.iter(|| pool.install(|| agent.update(&batch)))
+            });
+        }
+        group.finish();
+    }
+}
+
+/// faer's own product `(m, k) · (k, n)` at the updates' shapes: the whole batch (256 rows)
+/// and one of two shards (128 rows) against a 256-wide layer, on one thread and on two.
+fn bench_faer(c: &mut Criterion) {
+    let mut group = c.benchmark_group("faer_matmul");
+    for (m, k, n) in [(256, 256, 256), (128, 256, 256), (128, 512, 256)] {
+        let a = Mat::<f32>::from_fn(m, k, |i, j| ((i * 7 + j) % 13) as f32 * 0.1);
+        let b = Mat::<f32>::from_fn(k, n, |i, j| ((i + 3 * j) % 11) as f32 * 0.1);
+        let mut out = Mat::<f32>::zeros(m, n);
+        group.throughput(Throughput::Elements((2 * m * k * n) as u64));
+        for threads in [1, 2] {
+            let par = if threads == 1 {
+                Par::Seq
+            } else {
+                Par::rayon(threads)
+            };
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool");
+            let id = BenchmarkId::new(format!("{m}x{k}x{n}"), format!("threads_{threads}"));
+            group.bench_function(id, |bench| {
+                bench.iter(|| {
+                    pool.install(|| {
+                        matmul(out.as_mut(), Accum::Replace, a.as_ref(), b.as_ref(), 1.0, par)
+                    })
+                })
+            });
+        }
+        // two single-threaded products side by side: what two shards get
+        if m == 128 {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(2)
+                .build()
+                .expect("pool");
+            let mut out2 = Mat::<f32>::zeros(m, n);
+            group.throughput(Throughput::Elements((4 * m * k * n) as u64));
+            let id = BenchmarkId::new(format!("{m}x{k}x{n}"), "two_side_by_side");
+            group.bench_function(id, |bench| {
+                bench.iter(|| {
+                    pool.install(|| {
+                        rayon::join(
+                            || matmul(out.as_mut(), Accum::Replace, a.as_ref(), b.as_ref(), 1.0, Par::Seq),
+                            || matmul(out2.as_mut(), Accum::Replace, a.as_ref(), b.as_ref(), 1.0, Par::Seq),
+                        )
+                    })
+                })
+            });
+        }
     }
     group.finish();
 }
 
-criterion_group!(benches, bench_td3);
+criterion_group!(benches, bench_updates, bench_faer);
 criterion_main!(benches);

@@ -94,8 +94,29 @@ fn sum<T: Real>(x: &[T]) -> T {
     s
 }
 
+/// Number of blocks `par` splits a whole-batch step into (one per thread).
+fn blocks(par: Par) -> usize {
+    match par {
+        Par::Seq => 1,
+        Par::Rayon(n) => n.get(),
+    }
+}
+
+/// Runs every job, on rayon's threads when there is more than one.
+fn run_all<J: Send>(jobs: Vec<J>, f: impl Fn(J) + Sync + Send) {
+    if jobs.len() > 1 {
+        use rayon::prelude::*;
+        jobs.into_par_iter().for_each(f);
+    } else {
+        jobs.into_iter().for_each(f);
+    }
+}
+
 /// `MMD²(X, Y)` for `x, y: (B, d)` with bandwidth `h`; fills the tape for the backward pass.
-pub fn mmd2_forward<T: Real>(
+///
+/// With `Par::Rayon(n)` the three kernel matrices are computed as `n` column blocks each, every
+/// block a single-threaded product; each entry is computed the same way whatever `n`.
+pub fn mmd2_forward<T: Real + Send + Sync>(
     x: &[T],
     y: &[T],
     dim: usize,
@@ -107,34 +128,34 @@ pub fn mmd2_forward<T: Real>(
     row_norms(x, rows, &mut tape.nx);
     row_norms(y, rows, &mut tape.ny);
     let (xm, ym) = (view(x, rows, dim), view(y, rows, dim));
-    // G = A Bᵀ: (B, d) · (d, B)
-    matmul(
-        view_mut(&mut tape.kxx, rows, rows),
-        Accum::Replace,
-        xm,
-        xm.transpose(),
-        T::ONE,
-        par,
-    );
-    matmul(
-        view_mut(&mut tape.kyy, rows, rows),
-        Accum::Replace,
-        ym,
-        ym.transpose(),
-        T::ONE,
-        par,
-    );
-    matmul(
-        view_mut(&mut tape.kxy, rows, rows),
-        Accum::Replace,
-        xm,
-        ym.transpose(),
-        T::ONE,
-        par,
-    );
-    kernel_from_gram(&mut tape.kxx, &tape.nx, &tape.nx, rows, h);
-    kernel_from_gram(&mut tape.kyy, &tape.ny, &tape.ny, rows, h);
-    kernel_from_gram(&mut tape.kxy, &tape.nx, &tape.ny, rows, h);
+    let (nx, ny) = (&tape.nx, &tape.ny);
+    // K[:, c0..c0 + len] = kernel(A B[c0..c0 + len]ᵀ): (B, d) · (d, len), one job per block
+    let mut jobs = Vec::new();
+    let split = crate::replay::split_rows(rows, blocks(par));
+    for (k, a, b, na, nb) in [
+        (&mut tape.kxx, xm, xm, nx, nx),
+        (&mut tape.kyy, ym, ym, ny, ny),
+        (&mut tape.kxy, xm, ym, nx, ny),
+    ] {
+        let mut rest = k.as_mut_slice();
+        for &(c0, len) in &split {
+            let (block, tail) = rest.split_at_mut(len * rows);
+            rest = tail;
+            jobs.push((block, a, b.subrows(c0, len), na, &nb[c0..c0 + len]));
+        }
+    }
+    run_all(jobs, |(block, a, b, na, nb)| {
+        let len = nb.len();
+        matmul(
+            view_mut(block, rows, len),
+            Accum::Replace,
+            a,
+            b.transpose(),
+            T::ONE,
+            Par::Seq,
+        );
+        kernel_from_gram(block, na, nb, rows, h);
+    });
     tape.bandwidth = h;
     let b2 = T::of((rows * rows) as f64);
     (sum(&tape.kxx) + sum(&tape.kyy) - T::of(2.0) * sum(&tape.kxy)) / b2
@@ -143,8 +164,11 @@ pub fn mmd2_forward<T: Real>(
 /// Adds `c · ∂MMD²/∂X` into `dx` and `c · ∂MMD²/∂Y` into `dy`, with `k = 4c / (B² h)`:
 /// `dX = k [(diag(Kxy 1) X − Kxy Y) − (diag(Kxx 1) X − Kxx X)]`,
 /// `dY = k [(diag(Kxyᵀ 1) Y − Kxyᵀ X) − (diag(Kyy 1) Y − Kyy Y)]`.
+///
+/// With `Par::Rayon(n)` the rows of `dX` and `dY` are split into `n` blocks, each a
+/// single-threaded job; every row sum is taken in the same order whatever `n`.
 #[allow(clippy::too_many_arguments)]
-pub fn mmd2_backward<T: Real>(
+pub fn mmd2_backward<T: Real + Send + Sync>(
     x: &[T],
     y: &[T],
     dim: usize,
@@ -186,18 +210,27 @@ pub fn mmd2_backward<T: Real>(
             dycol[i] += k * (cs_xy[i] - rs_yy[i]) * ycol[i];
         }
     }
-    // matrix parts: dX += k (Kxx X − Kxy Y), dY += k (Kyy Y − Kxyᵀ X)
+    // matrix parts: dX += k (Kxx X − Kxy Y), dY += k (Kyy Y − Kxyᵀ X), by blocks of rows
     let (kxx, kyy, kxy) = (
         view(&tape.kxx, rows, rows),
         view(&tape.kyy, rows, rows),
         view(&tape.kxy, rows, rows),
     );
-    let mut dxm = view_mut(dx, rows, dim);
-    matmul(dxm.as_mut(), Accum::Add, kxx, xm, k, par);
-    matmul(dxm.as_mut(), Accum::Add, kxy, ym, -k, par);
-    let mut dym = view_mut(dy, rows, dim);
-    matmul(dym.as_mut(), Accum::Add, kyy, ym, k, par);
-    matmul(dym.as_mut(), Accum::Add, kxy.transpose(), xm, -k, par);
+    let mut jobs = Vec::new();
+    for (mut out, same, other, kss, kso) in [
+        (view_mut(dx, rows, dim), xm, ym, kxx, kxy),
+        (view_mut(dy, rows, dim), ym, xm, kyy, kxy.transpose()),
+    ] {
+        for &(r0, len) in crate::replay::split_rows(rows, blocks(par)).iter().rev() {
+            let (top, block) = out.split_at_row_mut(r0);
+            out = top;
+            jobs.push((block, kss.subrows(r0, len), kso.subrows(r0, len), same, other));
+        }
+    }
+    run_all(jobs, |(mut block, kss, kso, same, other)| {
+        matmul(block.as_mut(), Accum::Add, kss, same, k, Par::Seq);
+        matmul(block.as_mut(), Accum::Add, kso, other, -k, Par::Seq);
+    });
 }
 
 #[cfg(test)]
