@@ -14,12 +14,12 @@ use std::time::{Duration, Instant};
 
 use itd3_core::{ObsSpec, Velocity};
 use itd3_ros::msgs::{Header, LaserScan, Odometry, Point, Pose, PoseStamped, Quaternion, Twist};
+use itd3_train::env::world::{NavWorld, WorldConfig};
 use itd3_train::env::{Env, Outcome};
-use itd3_train::eval::evaluate;
 use itd3_train::hil::Spread;
+use itd3_train::rl::eval::evaluate;
+use itd3_train::rl::seeds::EpisodeSet;
 use itd3_train::run::RuntimePolicy;
-use itd3_train::seeds::EpisodeSet;
-use itd3_train::world::{NavWorld, WorldConfig};
 use ros2_client::{
     Context, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile,
     Subscription,

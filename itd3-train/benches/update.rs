@@ -7,10 +7,10 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
-use itd3_train::agent::Agent;
-use itd3_train::itd3::{Itd3, Itd3Config};
-use itd3_train::replay::Batch;
-use itd3_train::td3::Td3;
+use itd3_train::rl::agent::Agent;
+use itd3_train::rl::itd3::{Itd3, Itd3Config};
+use itd3_train::rl::replay::Batch;
+use itd3_train::rl::td3::Td3;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
@@ -111,7 +111,14 @@ fn bench_faer(c: &mut Criterion) {
             group.bench_function(id, |bench| {
                 bench.iter(|| {
                     pool.install(|| {
-                        matmul(out.as_mut(), Accum::Replace, a.as_ref(), b.as_ref(), 1.0, par)
+                        matmul(
+                            out.as_mut(),
+                            Accum::Replace,
+                            a.as_ref(),
+                            b.as_ref(),
+                            1.0,
+                            par,
+                        )
                     })
                 })
             });
@@ -129,8 +136,26 @@ fn bench_faer(c: &mut Criterion) {
                 bench.iter(|| {
                     pool.install(|| {
                         rayon::join(
-                            || matmul(out.as_mut(), Accum::Replace, a.as_ref(), b.as_ref(), 1.0, Par::Seq),
-                            || matmul(out2.as_mut(), Accum::Replace, a.as_ref(), b.as_ref(), 1.0, Par::Seq),
+                            || {
+                                matmul(
+                                    out.as_mut(),
+                                    Accum::Replace,
+                                    a.as_ref(),
+                                    b.as_ref(),
+                                    1.0,
+                                    Par::Seq,
+                                )
+                            },
+                            || {
+                                matmul(
+                                    out2.as_mut(),
+                                    Accum::Replace,
+                                    a.as_ref(),
+                                    b.as_ref(),
+                                    1.0,
+                                    Par::Seq,
+                                )
+                            },
                         )
                     })
                 })

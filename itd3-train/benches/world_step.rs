@@ -4,8 +4,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use itd3_core::Pose2;
+use itd3_train::env::world::{Lidar, NavWorld, WorldConfig};
 use itd3_train::env::Env;
-use itd3_train::world::{Lidar, NavWorld, WorldConfig};
 use std::hint::black_box;
 
 fn bench_world(c: &mut Criterion, name: &str, config: WorldConfig) {

@@ -1,10 +1,10 @@
 //! Why do episodes time out? For a weight file, prints per timed-out episode the final goal
 //! distance, the nearest obstacle, and the mean actions over the last 50 steps:
 //! `cargo run -p itd3-train --release --example diagnose -- policy.itd3 [episodes]`.
-use itd3_train::agent::Policy;
+use itd3_train::env::world::NavWorld;
 use itd3_train::env::{Env, Outcome};
+use itd3_train::rl::agent::Policy;
 use itd3_train::run::RuntimePolicy;
-use itd3_train::world::NavWorld;
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -16,7 +16,7 @@ fn main() {
     let mut obs = vec![0.0; world.obs_dim()];
     let mut a = [0.0f32; 2];
     for k in 0..episodes {
-        world.reset(itd3_train::seeds::eval_episode(0, k), &mut obs);
+        world.reset(itd3_train::rl::seeds::eval_episode(0, k), &mut obs);
         let mut recent: Vec<[f32; 2]> = Vec::new();
         let outcome = loop {
             policy.act(&obs, &mut a);

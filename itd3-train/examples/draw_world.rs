@@ -1,9 +1,9 @@
 //! Draws six episodes of a naive go-to-goal law (no obstacle avoidance) in a world:
 //! `cargo run -p itd3-train --example draw_world -- [world.toml] [out.png]`.
 
+use itd3_train::env::world::{NavWorld, WorldConfig};
 use itd3_train::env::{Env, Outcome};
-use itd3_train::render::{draw_episodes, EpisodeTrace};
-use itd3_train::world::{NavWorld, WorldConfig};
+use itd3_train::report::render::{draw_episodes, EpisodeTrace};
 use std::path::PathBuf;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -1,10 +1,10 @@
 //! TD3 on the default navigation world, a quick learning check:
 //! `cargo run -p itd3-train --release --example nav_td3 -- [steps] [hidden] [seed] [world.toml] [threads]`.
 
+use itd3_train::env::world::NavWorld;
 use itd3_train::env::Env;
-use itd3_train::td3::{Td3, Td3Config};
-use itd3_train::train::{LoopState, TrainConfig, Trainer};
-use itd3_train::world::NavWorld;
+use itd3_train::rl::td3::{Td3, Td3Config};
+use itd3_train::rl::train::{LoopState, TrainConfig, Trainer};
 
 fn main() {
     let mut args = std::env::args().skip(1);
@@ -12,10 +12,10 @@ fn main() {
     let hidden: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(64);
     let seed: u64 = args.next().and_then(|s| s.parse().ok()).unwrap_or(0);
     let world = match args.next() {
-        Some(p) if p != "-" => {
-            NavWorld::new(itd3_train::world::WorldConfig::from_path(p.as_ref()).expect("world"))
-                .expect("world")
-        }
+        Some(p) if p != "-" => NavWorld::new(
+            itd3_train::env::world::WorldConfig::from_path(p.as_ref()).expect("world"),
+        )
+        .expect("world"),
         _ => NavWorld::default_world(),
     };
     let threads: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(2);
@@ -49,7 +49,7 @@ fn main() {
             }
         }
         let out = std::env::temp_dir().join("nav_td3.itd3");
-        let bytes = itd3_train::export::weight_file(&t.agent, &obs_spec, itd3_core::Encoding::F32).expect("export");
+        let bytes = itd3_train::run::export::weight_file(&t.agent, &obs_spec, itd3_core::Encoding::F32).expect("export");
         std::fs::write(&out, bytes).expect("write");
         println!("wrote {}", out.display());
     });

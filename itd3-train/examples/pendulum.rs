@@ -3,9 +3,9 @@
 //! Prints the mean held-out return (10 episodes) every 2,000 steps and the wall time; exits with
 //! failure if the final mean return over 100 held-out episodes is below -200 (CI runs it).
 
-use itd3_train::pendulum::Pendulum;
-use itd3_train::td3::{Td3, Td3Config};
-use itd3_train::train::{LoopState, TrainConfig, Trainer};
+use itd3_train::env::pendulum::Pendulum;
+use itd3_train::rl::td3::{Td3, Td3Config};
+use itd3_train::rl::train::{LoopState, TrainConfig, Trainer};
 
 fn main() -> std::process::ExitCode {
     let mut args = std::env::args().skip(1);
@@ -37,7 +37,7 @@ fn run(cfg: TrainConfig, seed: u64) -> std::process::ExitCode {
             );
         }
     }
-    let final_eval = trainer.evaluate(100, itd3_train::seeds::EpisodeSet::Test(1));
+    let final_eval = trainer.evaluate(100, itd3_train::rl::seeds::EpisodeSet::Test(1));
     println!(
         "final: mean return over 100 held-out episodes {:.1}, training wall time {:.1}s",
         final_eval.mean_return,

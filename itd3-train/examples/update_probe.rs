@@ -1,9 +1,9 @@
 //! Times TD3 or ITD3 updates at batch 256 without criterion's overhead:
 //! `cargo run -p itd3-train --release --example update_probe -- [itd3|td3] [paper|compact] [threads]`.
-use itd3_train::agent::Agent;
-use itd3_train::itd3::{Itd3, Itd3Config};
-use itd3_train::replay::Batch;
-use itd3_train::td3::Td3;
+use itd3_train::rl::agent::Agent;
+use itd3_train::rl::itd3::{Itd3, Itd3Config};
+use itd3_train::rl::replay::Batch;
+use itd3_train::rl::td3::Td3;
 use std::time::Instant;
 
 fn main() {

@@ -1,27 +1,20 @@
-//! The ITD3 trainer as a library: the built-in world, the environment interface, hand-written
-//! layers on faer, Adam, the replay buffer, TD3, and evaluation. The `itd3-train` binary is its
-//! command line.
+//! The ITD3 trainer as a library. The `itd3-train` binary is its command line; every module
+//! below is one role:
+//!
+//! - [`nn`]: hand-written layers on faer (forward and backward), losses, Adam;
+//! - [`rl`]: the learners (one actor-critic core for TD3 and ITD3), replay, the training loop,
+//!   evaluation and the run's random streams;
+//! - [`env`]: the environment interface, the built-in navigation world and the pendulum;
+//! - [`run`]: run configuration, run directories, checkpoints and weight-file export;
+//! - [`report`]: plots, episode pictures, failure analysis, comparisons and shipping;
+//! - [`hil`]: hardware-in-the-loop episodes against the flashed controller;
+//! - [`cli`]: the command line's commands.
 #![warn(missing_docs)]
 
-pub mod adam;
-pub mod agent;
-pub mod compare;
-pub mod core;
+pub mod cli;
 pub mod env;
-pub mod eval;
-pub mod export;
-pub mod failures;
 pub mod hil;
-pub mod itd3;
-pub mod latent;
 pub mod nn;
-pub mod pendulum;
-pub mod plot;
-pub mod render;
-pub mod replay;
+pub mod report;
+pub mod rl;
 pub mod run;
-pub mod seeds;
-pub mod ship;
-pub mod td3;
-pub mod train;
-pub mod world;

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use itd3_train::env::world::WorldConfig;
 use itd3_train::run::{read_checkpoint, Algo, PresetName, RunConfig};
-use itd3_train::world::WorldConfig;
 
 fn itd3_train(args: &[&str]) -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_itd3-train"));

@@ -6,8 +6,8 @@ use std::path::PathBuf;
 use itd3_core::{LidarScan, ObsSpec, Pose2};
 use itd3_embedded::Policy;
 use itd3_tests::Golden;
+use itd3_train::env::world::NavWorld;
 use itd3_train::env::Env;
-use itd3_train::world::NavWorld;
 use nalgebra::Point2;
 
 fn weights_dir() -> PathBuf {

@@ -3,13 +3,13 @@
 
 use itd3_core::{Encoding, LidarScan, ObsSpec, Pose2};
 use itd3_embedded::Policy as Runtime;
-use itd3_train::agent::{Agent, Policy};
+use itd3_train::env::world::NavWorld;
 use itd3_train::env::Env;
-use itd3_train::export::{weight_file, Exportable};
-use itd3_train::itd3::{Itd3, Itd3Config};
-use itd3_train::replay::Batch;
-use itd3_train::td3::{Td3, Td3Config};
-use itd3_train::world::NavWorld;
+use itd3_train::rl::agent::{Agent, Policy};
+use itd3_train::rl::itd3::{Itd3, Itd3Config};
+use itd3_train::rl::replay::Batch;
+use itd3_train::rl::td3::{Td3, Td3Config};
+use itd3_train::run::export::{weight_file, Exportable};
 use nalgebra::Point2;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -203,7 +203,7 @@ fn every_shipped_weight_file_matches_the_trainer() {
     for path in files {
         let bytes: &'static [u8] = Box::leak(std::fs::read(&path).unwrap().into_boxed_slice());
         let header = itd3_core::WeightFile::decode(bytes).unwrap().header;
-        let mut reference = itd3_train::export::policy_from_file(bytes).unwrap();
+        let mut reference = itd3_train::run::export::policy_from_file(bytes).unwrap();
         let mut runtime = AnyRuntime::new(bytes).unwrap();
         let err = max_action_error(&mut *reference, &mut runtime, &observations(&header.obs));
         let tolerance = match header.encoding {

@@ -19,11 +19,11 @@ use itd3_core::wire::{
 };
 use serde::Serialize;
 
-use crate::agent::Policy;
-use crate::eval::{try_evaluate, EvalReport};
+use crate::env::world::{NavWorld, WorldConfig};
+use crate::rl::agent::Policy;
+use crate::rl::eval::{try_evaluate, EvalReport};
+use crate::rl::seeds::EpisodeSet;
 use crate::run::RuntimePolicy;
-use crate::seeds::EpisodeSet;
-use crate::world::{NavWorld, WorldConfig};
 
 /// Why a hardware-in-the-loop run stopped; every message is a sentence for the user.
 #[derive(Debug, thiserror::Error)]

@@ -131,7 +131,7 @@ pub fn mmd2_forward<T: Real + Send + Sync>(
     let (nx, ny) = (&tape.nx, &tape.ny);
     // K[:, c0..c0 + len] = kernel(A B[c0..c0 + len]ᵀ): (B, d) · (d, len), one job per block
     let mut jobs = Vec::new();
-    let split = crate::replay::split_rows(rows, blocks(par));
+    let split = crate::rl::replay::split_rows(rows, blocks(par));
     for (k, a, b, na, nb) in [
         (&mut tape.kxx, xm, xm, nx, nx),
         (&mut tape.kyy, ym, ym, ny, ny),
@@ -221,10 +221,19 @@ pub fn mmd2_backward<T: Real + Send + Sync>(
         (view_mut(dx, rows, dim), xm, ym, kxx, kxy),
         (view_mut(dy, rows, dim), ym, xm, kyy, kxy.transpose()),
     ] {
-        for &(r0, len) in crate::replay::split_rows(rows, blocks(par)).iter().rev() {
+        for &(r0, len) in crate::rl::replay::split_rows(rows, blocks(par))
+            .iter()
+            .rev()
+        {
             let (top, block) = out.split_at_row_mut(r0);
             out = top;
-            jobs.push((block, kss.subrows(r0, len), kso.subrows(r0, len), same, other));
+            jobs.push((
+                block,
+                kss.subrows(r0, len),
+                kso.subrows(r0, len),
+                same,
+                other,
+            ));
         }
     }
     run_all(jobs, |(mut block, kss, kso, same, other)| {

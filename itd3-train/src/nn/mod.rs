@@ -11,6 +11,7 @@
 //!   gradients, which the caller zeroes once per step.
 
 mod activation;
+pub mod adam;
 mod avg_l1;
 mod linear;
 mod loss;

@@ -1,7 +1,7 @@
 //! The actor-critic core that TD3 and ITD3 share (docs/design.md §3): clipped double-Q, target
 //! policy smoothing, delayed policy and target updates, one snapshot format and one parallel
 //! strategy. What the two algorithms differ in, the networks and ITD3's latent parts, is a
-//! [`Networks`] implementation: [`crate::td3::PlainNets`] or [`crate::itd3::LatentNets`].
+//! [`Networks`] implementation: [`crate::rl::td3::PlainNets`] or [`crate::rl::itd3::LatentNets`].
 //!
 //! One update, in order (steps the networks leave empty are marked ITD3):
 //! 1. (ITD3) online latents `z_s = E(s)`, `ẑ = P(z_s, a)`, `z' = E(s')` and each row's
@@ -32,11 +32,11 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-use crate::adam::{soft_update, Adam};
-use crate::agent::{Agent, Policy, UpdateStats};
-use crate::replay::{split_rows, Batch};
-use crate::seeds::Stream;
-use crate::td3::Td3Config;
+use crate::nn::adam::{soft_update, Adam};
+use crate::rl::agent::{Agent, Policy, UpdateStats};
+use crate::rl::replay::{split_rows, Batch};
+use crate::rl::seeds::Stream;
+use crate::rl::td3::Td3Config;
 
 /// Floor of the intrinsic reward's normaliser `M₀` and of its denominator.
 pub const INTRINSIC_EPS: f32 = 1e-8;
@@ -163,7 +163,14 @@ pub trait Networks: Sync {
         par: Par,
     ) -> Option<f32>;
     /// Step 6: `Q_i(s, a)` of online critic `i` into `q`, kept on the tape for the backward pass.
-    fn critic_value(&self, critic: &[f32], i: usize, rows: &Batch, t: &mut Self::Tapes, q: &mut [f32]);
+    fn critic_value(
+        &self,
+        critic: &[f32],
+        i: usize,
+        rows: &Batch,
+        t: &mut Self::Tapes,
+        q: &mut [f32],
+    );
     /// Step 6: adds critic `i`'s parameter gradient for `dq = ∂L/∂Q` into `g`.
     fn critic_gradient(
         &self,
@@ -370,7 +377,11 @@ impl<N: Networks> ActorCritic<N> {
     pub fn restore(&mut self, state: AgentState) -> Result<(), String> {
         let want = self.networks().count();
         if state.nets.len() != want {
-            let kind = if self.latent.is_some() { "an ITD3" } else { "a TD3" };
+            let kind = if self.latent.is_some() {
+                "an ITD3"
+            } else {
+                "a TD3"
+            };
             return Err(format!(
                 "not {kind} checkpoint: it holds {} networks, {kind} agent has {want}",
                 state.nets.len()
@@ -399,13 +410,15 @@ impl<N: Networks> ActorCritic<N> {
     /// that it does not depend on the number of shards, and hands each shard its rows.
     fn draw_target_noise(&mut self) {
         let (cfg, normal) = (&self.cfg, &self.target_noise);
-        let mut rng = StdRng::seed_from_u64(crate::seeds::stream(
+        let mut rng = StdRng::seed_from_u64(crate::rl::seeds::stream(
             self.seed,
             Stream::TargetNoise,
             self.updates,
         ));
         for e in &mut self.noise {
-            *e = normal.sample(&mut rng).clamp(-cfg.noise_clip, cfg.noise_clip);
+            *e = normal
+                .sample(&mut rng)
+                .clamp(-cfg.noise_clip, cfg.noise_clip);
         }
         let (full, m) = (cfg.batch_size, self.nets.act_dim());
         let mut start = 0;
@@ -420,25 +433,24 @@ impl<N: Networks> ActorCritic<N> {
     }
 }
 
-fn online<'a>(latent: &'a Option<Trainable>, actor: &'a Trainable, critics: &'a [Trainable; 2]) -> Weights<'a> {
+/// The online parameters of every network, or (`target`) their target copies.
+fn weights<'a>(
+    latent: &'a Option<Trainable>,
+    actor: &'a Trainable,
+    critics: &'a [Trainable; 2],
+    target: bool,
+) -> Weights<'a> {
+    let pick = |t: &'a Trainable| if target { &t.target[..] } else { &t.params[..] };
     Weights {
-        latent: latent.as_ref().map_or(&[], |l| l.params.as_slice()),
-        actor: &actor.params,
-        critics: [&critics[0].params, &critics[1].params],
-    }
-}
-
-fn targets<'a>(latent: &'a Option<Trainable>, actor: &'a Trainable, critics: &'a [Trainable; 2]) -> Weights<'a> {
-    Weights {
-        latent: latent.as_ref().map_or(&[], |l| l.target.as_slice()),
-        actor: &actor.target,
-        critics: [&critics[0].target, &critics[1].target],
+        latent: latent.as_ref().map_or(&[], pick),
+        actor: pick(actor),
+        critics: [pick(&critics[0]), pick(&critics[1])],
     }
 }
 
 impl<N: Networks> Policy for ActorCritic<N> {
     fn act(&mut self, obs: &[f32], action: &mut [f32]) {
-        let w = online(&self.latent, &self.actor, &self.critics);
+        let w = weights(&self.latent, &self.actor, &self.critics, false);
         let (n, m) = (self.nets.obs_dim(), self.nets.act_dim());
         self.nets
             .act(&w, &obs[..n], &mut self.act_tapes, &mut action[..m]);
@@ -475,7 +487,8 @@ impl<N: Networks> Agent for ActorCritic<N> {
 
         // Steps 1, 2 and the target critics of step 4, on every shard.
         {
-            let (on, tg) = (online(latent, actor, critics), targets(latent, actor, critics));
+            let on = weights(latent, actor, critics, false);
+            let tg = weights(latent, actor, critics, true);
             for_each_shard(shards, |s| {
                 nets.latents(&on, &s.batch, &mut s.tapes, &mut s.err);
                 nets.target_action(&tg, &s.batch.next_obs, &mut s.tapes, &mut s.next_action);
@@ -483,7 +496,13 @@ impl<N: Networks> Agent for ActorCritic<N> {
                     *a = (*a + eps).clamp(-1.0, 1.0);
                 }
                 let [q0, q1] = &mut s.target_q;
-                nets.target_values(&tg, &s.batch.next_obs, &s.next_action, &mut s.tapes, [q0, q1]);
+                nets.target_values(
+                    &tg,
+                    &s.batch.next_obs,
+                    &s.next_action,
+                    &mut s.tapes,
+                    [q0, q1],
+                );
             });
         }
 
@@ -502,7 +521,11 @@ impl<N: Networks> Agent for ActorCritic<N> {
         // Step 5: the latent loss over the whole batch.
         let latent_loss = {
             let mut tapes: Vec<&mut N::Tapes> = shards.iter_mut().map(|s| &mut s.tapes).collect();
-            let par = if threads > 1 { Par::rayon(threads) } else { Par::Seq };
+            let par = if threads > 1 {
+                Par::rayon(threads)
+            } else {
+                Par::Seq
+            };
             nets.latent_loss(&mut tapes, whole, full, par)
         };
 
@@ -536,7 +559,13 @@ impl<N: Networks> Agent for ActorCritic<N> {
                     s.q_max = s.q.iter().fold(f32::NEG_INFINITY, |a, &q| a.max(q));
                 }
                 s.critic_grads[i].fill(0.0);
-                nets.critic_gradient(&critic.params, i, &mut s.tapes, &s.dq, &mut s.critic_grads[i]);
+                nets.critic_gradient(
+                    &critic.params,
+                    i,
+                    &mut s.tapes,
+                    &s.dq,
+                    &mut s.critic_grads[i],
+                );
             }
             s.y_sum = s.y.iter().sum();
             if let Some(l) = latent_params {
@@ -545,8 +574,12 @@ impl<N: Networks> Agent for ActorCritic<N> {
             }
         });
         for (i, c) in critics.iter_mut().enumerate() {
-            c.adam
-                .step_summed(&mut c.params, threads, |k| &shards[k].critic_grads[i], threads);
+            c.adam.step_summed(
+                &mut c.params,
+                threads,
+                |k| &shards[k].critic_grads[i],
+                threads,
+            );
         }
         let sum = |shards: &[Shard<N::Tapes>], f: fn(&Shard<N::Tapes>) -> f32| {
             shards.iter().map(f).sum::<f32>() / full as f32
@@ -567,7 +600,7 @@ impl<N: Networks> Agent for ActorCritic<N> {
         if delayed {
             // c · mean over the full batch and the action dimensions
             let c = cfg.saturation_penalty / (full * nets.act_dim()) as f32;
-            let on = online(latent, actor, critics);
+            let on = weights(latent, actor, critics, false);
             for_each_shard(shards, |s| {
                 nets.policy_value(&on, &s.batch.obs, &mut s.tapes, &mut s.q);
                 s.actor_q_sum = s.q.iter().sum();
@@ -576,9 +609,12 @@ impl<N: Networks> Agent for ActorCritic<N> {
                 s.actor_grad.fill(0.0);
                 nets.policy_gradient(&on, &s.batch.obs, &mut s.tapes, &s.dq, c, &mut s.actor_grad);
             });
-            actor
-                .adam
-                .step_summed(&mut actor.params, threads, |k| &shards[k].actor_grad, threads);
+            actor.adam.step_summed(
+                &mut actor.params,
+                threads,
+                |k| &shards[k].actor_grad,
+                threads,
+            );
             stats.actor_loss = Some(-sum(shards, |s| s.actor_q_sum));
         }
 

@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::eval::EvalReport;
+use crate::env::world::WorldConfig;
+use crate::rl::eval::EvalReport;
 use crate::run::{evaluate_file, RunError};
-use crate::world::WorldConfig;
 
 /// A shipped file's held-out results on one room other than the one it was trained for.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -11,6 +11,8 @@
 //! <run dir>/plots/*.png       curves and evaluation trajectories
 //! ```
 
+pub mod export;
+
 use std::fs;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -18,17 +20,17 @@ use std::path::{Path, PathBuf};
 use itd3_core::{Encoding, ObsSpec, Preset};
 use serde::{Deserialize, Serialize};
 
-use crate::agent::{Agent, Policy, UpdateStats};
-use crate::eval::{evaluate, EvalReport};
-use crate::export::{weight_file, Exportable};
-use crate::itd3::{Itd3, Itd3Config};
+use crate::env::world::{GeneratorConfig, NavWorld, WorldConfig, WorldError};
 use crate::nn::Linear;
-use crate::replay::{Batch, ReplayBuffer};
-use crate::seeds::EpisodeSet;
-use crate::core::AgentState;
-use crate::td3::Td3;
-use crate::train::{LoopState, MetricsRow, TrainConfig};
-use crate::world::{GeneratorConfig, NavWorld, WorldConfig, WorldError};
+use crate::rl::agent::{Agent, Policy, UpdateStats};
+use crate::rl::core::AgentState;
+use crate::rl::eval::{evaluate, EvalReport};
+use crate::rl::itd3::{Itd3, Itd3Config};
+use crate::rl::replay::{Batch, ReplayBuffer};
+use crate::rl::seeds::EpisodeSet;
+use crate::rl::td3::Td3;
+use crate::rl::train::{LoopState, MetricsRow, TrainConfig};
+use crate::run::export::{weight_file, Exportable};
 
 /// Share of training (and validation) episodes in procedural rooms unless a run says otherwise
 /// (docs/design.md §1).
@@ -120,7 +122,7 @@ impl RunConfig {
         // every navigation policy gets the same saturation penalty (see Td3Config)
         agent.td3.saturation_penalty = 0.1;
         // our intrinsic normaliser (docs/design.md §4); 1.0 is the paper's literal reading
-        agent.intrinsic_max_decay = crate::itd3::DECAYING_MAX;
+        agent.intrinsic_max_decay = crate::rl::itd3::DECAYING_MAX;
         match algo {
             Algo::Itd3NoIntrinsic => agent.beta = 0.0,
             Algo::Itd3NoMmd => agent.lambda = 0.0,
@@ -461,7 +463,7 @@ pub struct Checkpoint {
 
 /// The policy a run keeps and exports: the one with the best validation result
 /// ([`EvalReport::better_than`]) over its evaluations. Validation episodes are disjoint from
-/// the test episodes that results report (see [`crate::seeds`]).
+/// the test episodes that results report (see [`crate::rl::seeds`]).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct BestPolicy {
     /// Step at which it was evaluated.
@@ -663,7 +665,7 @@ pub fn write_config(path: &Path, cfg: &RunConfig) -> Result<(), RunError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::train::Trainer;
+    use crate::rl::train::Trainer;
 
     #[test]
     fn every_preset_and_algorithm_validates() {

@@ -18,16 +18,16 @@ use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
-use crate::core::{ActorCritic, Curiosity, InitialParams, Networks, Weights};
-use crate::latent::{
+use crate::nn::{mean_bandwidth, mmd2_backward, mmd2_forward, Linear, MmdTape};
+use crate::rl::core::{ActorCritic, Curiosity, InitialParams, Networks, Weights};
+use crate::rl::latent::{
     ActorTape, CriticTape, EncoderPredictor, EncoderTape, LatentActor, LatentCritic, PredictorTape,
 };
-use crate::nn::{mean_bandwidth, mmd2_backward, mmd2_forward, Linear, MmdTape};
-use crate::replay::Batch;
-use crate::seeds::Stream;
-use crate::td3::Td3Config;
+use crate::rl::replay::Batch;
+use crate::rl::seeds::Stream;
+use crate::rl::td3::Td3Config;
 
-pub use crate::core::INTRINSIC_EPS;
+pub use crate::rl::core::INTRINSIC_EPS;
 
 /// ITD3's hyper-parameters: TD3's plus the latent ones (defaults: docs/design.md §4).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -55,7 +55,7 @@ fn one() -> f32 {
     1.0
 }
 
-/// Our intrinsic normaliser decay (`--intrinsic-norm decaying`): a half-life of about 700
+/// Our intrinsic normaliser decay (docs/design.md §4): a half-life of about 700
 /// updates, so `M` follows the predictor's error as it falls during training.
 pub const DECAYING_MAX: f32 = 0.999;
 
@@ -176,12 +176,23 @@ impl Networks for LatentNets {
         }
     }
 
-    fn target_action(&self, w: &Weights<'_>, next_obs: &[f32], t: &mut LatentTapes, out: &mut [f32]) {
+    fn target_action(
+        &self,
+        w: &Weights<'_>,
+        next_obs: &[f32],
+        t: &mut LatentTapes,
+        out: &mut [f32],
+    ) {
         self.ep
             .encoder
             .forward(w.latent, next_obs, &mut t.enc_target, Par::Seq);
-        self.actor
-            .forward(w.actor, next_obs, &t.enc_target.z, &mut t.actor_target, Par::Seq);
+        self.actor.forward(
+            w.actor,
+            next_obs,
+            &t.enc_target.z,
+            &mut t.actor_target,
+            Par::Seq,
+        );
         out.copy_from_slice(&t.actor_target.out);
     }
 
@@ -241,7 +252,14 @@ impl Networks for LatentNets {
             let h = mean_bandwidth(&w.zs, &w.zhat, full);
             loss += lambda * mmd2_forward(&w.zs, &w.zhat, d, h, &mut w.mmd, par);
             mmd2_backward(
-                &w.zs, &w.zhat, d, &mut w.mmd, lambda, &mut w.dz, &mut w.dzhat, par,
+                &w.zs,
+                &w.zhat,
+                d,
+                &mut w.mmd,
+                lambda,
+                &mut w.dz,
+                &mut w.dzhat,
+                par,
             );
         }
         // scatter the gradients back to the shards
@@ -258,7 +276,14 @@ impl Networks for LatentNets {
         Some(loss)
     }
 
-    fn critic_value(&self, critic: &[f32], i: usize, rows: &Batch, t: &mut LatentTapes, q: &mut [f32]) {
+    fn critic_value(
+        &self,
+        critic: &[f32],
+        i: usize,
+        rows: &Batch,
+        t: &mut LatentTapes,
+        q: &mut [f32],
+    ) {
         let tape = &mut t.critics[i];
         self.critic.forward(
             critic,
@@ -272,7 +297,14 @@ impl Networks for LatentNets {
         q.copy_from_slice(&tape.q);
     }
 
-    fn critic_gradient(&self, critic: &[f32], i: usize, t: &mut LatentTapes, dq: &[f32], g: &mut [f32]) {
+    fn critic_gradient(
+        &self,
+        critic: &[f32],
+        i: usize,
+        t: &mut LatentTapes,
+        dq: &[f32],
+        g: &mut [f32],
+    ) {
         self.critic
             .backward(critic, Some(g), &mut t.critics[i], dq, false, Par::Seq);
     }
@@ -323,7 +355,11 @@ impl Networks for LatentNets {
         self.ep
             .predictor
             .backward(w.latent, None, &mut t.pred_pi, tape.dzsa(), true, Par::Seq);
-        let (b, n, d) = (t.enc_s.z.len() / self.cfg.latent, self.obs_dim(), self.cfg.latent);
+        let (b, n, d) = (
+            t.enc_s.z.len() / self.cfg.latent,
+            self.obs_dim(),
+            self.cfg.latent,
+        );
         for (j, da) in t.da.chunks_exact_mut(b).enumerate() {
             let via_sa = &tape.dsa[(n + j) * b..(n + j + 1) * b];
             let via_p = &t.pred_pi.dinput[(d + j) * b..(d + j + 1) * b];
@@ -352,7 +388,7 @@ impl Itd3 {
     /// A freshly initialised learner on `threads` threads; `seed` fixes weights and noise.
     pub fn new(obs_dim: usize, act_dim: usize, cfg: Itd3Config, seed: u64, threads: usize) -> Self {
         let (h, d) = (cfg.td3.hidden, cfg.latent);
-        let mut rng = StdRng::seed_from_u64(crate::seeds::stream(seed, Stream::Init, 0));
+        let mut rng = StdRng::seed_from_u64(crate::rl::seeds::stream(seed, Stream::Init, 0));
         let nets = LatentNets {
             ep: EncoderPredictor::new(obs_dim, act_dim, h, d),
             actor: LatentActor::new(obs_dim, act_dim, h, d),
@@ -396,7 +432,8 @@ impl Itd3 {
     pub fn inference_layers(&self) -> Vec<(Linear, &[f32])> {
         let e = &self.nets.ep.encoder;
         let ep = self.encoder_predictor();
-        let mut v: Vec<(Linear, &[f32])> = [e.l1, e.l2, e.l3].into_iter().map(|l| (l, ep)).collect();
+        let mut v: Vec<(Linear, &[f32])> =
+            [e.l1, e.l2, e.l3].into_iter().map(|l| (l, ep)).collect();
         v.extend(
             self.nets
                 .actor
@@ -411,7 +448,7 @@ impl Itd3 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::agent::Agent;
+    use crate::rl::agent::Agent;
 
     fn small() -> Itd3Config {
         Itd3Config {
@@ -444,7 +481,10 @@ mod tests {
             ..small()
         };
         let mut agent = Itd3::new(5, 2, cfg, 3, 1);
-        let (ep0, actor0) = (agent.encoder_predictor().to_vec(), agent.actor.params.clone());
+        let (ep0, actor0) = (
+            agent.encoder_predictor().to_vec(),
+            agent.actor.params.clone(),
+        );
         for k in 0..4 {
             agent.update(&batch(k));
         }
@@ -509,7 +549,11 @@ mod tests {
             for k in 0..5 {
                 losses.push(agent.update(&batch(k)).encoder_loss.unwrap());
             }
-            (agent.actor.params.clone(), agent.latent.as_ref().unwrap().target.clone(), losses)
+            (
+                agent.actor.params.clone(),
+                agent.latent.as_ref().unwrap().target.clone(),
+                losses,
+            )
         };
         assert_eq!(run(1), run(1));
         let (a1, e1, _) = run(1);

@@ -5,7 +5,7 @@
 //! the part of the README between the markers of [`replace_section`], so the README's results
 //! are always the output of a command, never typed by hand.
 
-use crate::eval::EvalReport;
+use crate::rl::eval::EvalReport;
 use crate::run::Algo;
 
 /// The paper's headline figures (ITD3 in ROS2/Gazebo, its §5): success, "collision" (which

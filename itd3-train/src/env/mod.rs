@@ -1,4 +1,9 @@
-//! The interface between the trainer and a simulator, so other simulators can be plugged in.
+//! The interface between the trainer and a simulator, so other simulators can be plugged in, and
+//! the two simulators we have: the built-in navigation [`world`] and the [`pendulum`] used to
+//! test the learners.
+
+pub mod pendulum;
+pub mod world;
 
 /// How an episode ended (or that it goes on).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]

@@ -1,13 +1,13 @@
 //! Evaluation of a deterministic policy on a set of episodes (validation or held-out test;
-//! `crate::seeds`).
+//! `crate::rl::seeds`).
 
 use std::convert::Infallible;
 
 use serde::{Deserialize, Serialize};
 
-use crate::agent::Policy;
 use crate::env::{Env, Outcome};
-use crate::seeds::EpisodeSet;
+use crate::rl::agent::Policy;
+use crate::rl::seeds::EpisodeSet;
 
 /// Success, collision and timeout rates and mean steps to goal over a set of episodes.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -107,7 +107,7 @@ pub fn try_evaluate<E: Env, Err>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::world::{NavWorld, WorldConfig};
+    use crate::env::world::{NavWorld, WorldConfig};
 
     #[test]
     fn better_means_more_goals_then_fewer_collisions_then_more_return() {

@@ -7,10 +7,10 @@ use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
-use crate::core::{ActorCritic, InitialParams, Networks, Weights};
 use crate::nn::{Mlp, MlpTape, OutputActivation, ParamLayout};
-use crate::replay::Batch;
-use crate::seeds::Stream;
+use crate::rl::core::{ActorCritic, InitialParams, Networks, Weights};
+use crate::rl::replay::Batch;
+use crate::rl::seeds::Stream;
 
 /// TD3's hyper-parameters (defaults: docs/design.md §3).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -112,8 +112,15 @@ impl Networks for PlainNets {
 
     fn latents(&self, _: &Weights<'_>, _: &Batch, _: &mut PlainTapes, _: &mut [f32]) {}
 
-    fn target_action(&self, w: &Weights<'_>, next_obs: &[f32], t: &mut PlainTapes, out: &mut [f32]) {
-        self.actor.forward(w.actor, next_obs, &mut t.actor, Par::Seq);
+    fn target_action(
+        &self,
+        w: &Weights<'_>,
+        next_obs: &[f32],
+        t: &mut PlainTapes,
+        out: &mut [f32],
+    ) {
+        self.actor
+            .forward(w.actor, next_obs, &mut t.actor, Par::Seq);
         out.copy_from_slice(t.actor.output());
     }
 
@@ -136,13 +143,28 @@ impl Networks for PlainNets {
         None
     }
 
-    fn critic_value(&self, critic: &[f32], i: usize, rows: &Batch, t: &mut PlainTapes, q: &mut [f32]) {
+    fn critic_value(
+        &self,
+        critic: &[f32],
+        i: usize,
+        rows: &Batch,
+        t: &mut PlainTapes,
+        q: &mut [f32],
+    ) {
         concat_columns(&mut t.sa, &rows.obs, &rows.act);
-        self.critic.forward(critic, &t.sa, &mut t.critics[i], Par::Seq);
+        self.critic
+            .forward(critic, &t.sa, &mut t.critics[i], Par::Seq);
         q.copy_from_slice(t.critics[i].output());
     }
 
-    fn critic_gradient(&self, critic: &[f32], i: usize, t: &mut PlainTapes, dq: &[f32], g: &mut [f32]) {
+    fn critic_gradient(
+        &self,
+        critic: &[f32],
+        i: usize,
+        t: &mut PlainTapes,
+        dq: &[f32],
+        g: &mut [f32],
+    ) {
         let tape = &mut t.critics[i];
         self.critic
             .backward(critic, Some(g), &t.sa, tape, dq, None, Par::Seq);
@@ -169,12 +191,27 @@ impl Networks for PlainNets {
     ) {
         t.dsa.fill(0.0);
         let tape = &mut t.critics[0];
-        self.critic
-            .backward(w.critics[0], None, &t.sa, tape, dq, Some(&mut t.dsa), Par::Seq);
+        self.critic.backward(
+            w.critics[0],
+            None,
+            &t.sa,
+            tape,
+            dq,
+            Some(&mut t.dsa),
+            Par::Seq,
+        );
         // ∂Q/∂a is the action block of ∂Q/∂[s, a]
         let da = &t.dsa[obs.len()..];
-        self.actor
-            .backward_with_penalty(w.actor, Some(g), obs, &mut t.actor, da, c, None, Par::Seq);
+        self.actor.backward_with_penalty(
+            w.actor,
+            Some(g),
+            obs,
+            &mut t.actor,
+            da,
+            c,
+            None,
+            Par::Seq,
+        );
     }
 
     fn act(&self, w: &Weights<'_>, obs: &[f32], t: &mut PlainTapes, action: &mut [f32]) {
@@ -190,7 +227,7 @@ impl Td3 {
     /// A freshly initialised learner; `seed` fixes initial weights and target noise; the batch
     /// is split across `threads` shards.
     pub fn new(obs_dim: usize, act_dim: usize, cfg: Td3Config, seed: u64, threads: usize) -> Self {
-        let mut rng = StdRng::seed_from_u64(crate::seeds::stream(seed, Stream::Init, 0));
+        let mut rng = StdRng::seed_from_u64(crate::rl::seeds::stream(seed, Stream::Init, 0));
         let h = cfg.hidden;
         let mut actor_layout = ParamLayout::new();
         let actor = Mlp::new(
@@ -239,8 +276,8 @@ impl Td3 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::agent::Agent;
     use crate::nn::gradcheck::{assert_gradients_close, numeric_gradient};
+    use crate::rl::agent::Agent;
 
     #[test]
     fn restore_refuses_a_second_critic_or_optimiser_of_another_size() {
@@ -256,7 +293,7 @@ mod tests {
         let e = agent.restore(state).unwrap_err();
         assert!(e.contains("parameters"), "{e}");
         let mut state = agent.snapshot();
-        state.nets[1].adam = crate::adam::Adam::new(3, 3e-4);
+        state.nets[1].adam = crate::nn::adam::Adam::new(3, 3e-4);
         let e = agent.restore(state).unwrap_err();
         assert!(e.contains("Adam first moments"), "{e}");
         let mut state = agent.snapshot();

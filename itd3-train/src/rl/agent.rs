@@ -1,7 +1,7 @@
 //! What the training loop needs from an algorithm (TD3, ITD3) and what evaluation needs from
 //! a policy.
 
-use crate::replay::Batch;
+use crate::rl::replay::Batch;
 
 /// A deterministic policy: observation in, action in `[-1, 1]^m` out.
 pub trait Policy {

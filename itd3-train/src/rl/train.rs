@@ -13,11 +13,11 @@ use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-use crate::agent::{Agent, UpdateStats};
 use crate::env::{Env, Outcome};
-use crate::eval::{evaluate, EvalReport};
-use crate::replay::{Batch, ReplayBuffer};
-use crate::seeds::{self, EpisodeSet, Stream};
+use crate::rl::agent::{Agent, UpdateStats};
+use crate::rl::eval::{evaluate, EvalReport};
+use crate::rl::replay::{Batch, ReplayBuffer};
+use crate::rl::seeds::{self, EpisodeSet, Stream};
 
 /// The loop's settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -319,8 +319,8 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pendulum::Pendulum;
-    use crate::td3::{Td3, Td3Config};
+    use crate::env::pendulum::Pendulum;
+    use crate::rl::td3::{Td3, Td3Config};
 
     fn short_run(total: usize) -> Trainer<Td3, Pendulum> {
         let cfg = TrainConfig {
@@ -341,8 +341,8 @@ mod tests {
 
     #[test]
     fn a_short_itd3_run_improves_over_the_untrained_policy() {
-        use crate::itd3::{Itd3, Itd3Config};
-        use crate::world::NavWorld;
+        use crate::env::world::NavWorld;
+        use crate::rl::itd3::{Itd3, Itd3Config};
         let world = NavWorld::default_world();
         let n = crate::env::Env::obs_dim(&world);
         let cfg = TrainConfig {

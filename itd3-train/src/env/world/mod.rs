@@ -249,7 +249,7 @@ impl NavWorld {
         if sensor.noise_std > 0.0 || sensor.dropout > 0.0 {
             // The noise of each scan has its own stream, (episode, step), so an episode
             // continued from a checkpoint sees the same noise.
-            let seed = crate::seeds::derive(self.episode_seed, self.steps as u64);
+            let seed = crate::rl::seeds::derive(self.episode_seed, self.steps as u64);
             let mut rng = StdRng::seed_from_u64(seed);
             for r in &mut self.ranges {
                 if sensor.dropout > 0.0 && rng.random::<f32>() < sensor.dropout {

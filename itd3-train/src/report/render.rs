@@ -7,8 +7,8 @@ use nalgebra::Point2;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use crate::env::world::{Circle as Obstacle, NavWorld, Segment};
 use crate::env::Outcome;
-use crate::world::{Circle as Obstacle, NavWorld, Segment};
 
 /// Pixels per metre of room.
 const PX_PER_M: f32 = 40.0;
@@ -192,7 +192,7 @@ fn draw_on<DB: DrawingBackend>(
                 RGBColor(0, 140, 60).stroke_width(3),
             )])
             .map_err(e)?;
-        if !t.caption.is_empty() && crate::plot::font_available() {
+        if !t.caption.is_empty() && crate::report::plot::font_available() {
             area.draw_text(
                 &t.caption,
                 &("sans-serif", 16).into_text_style(&area),

@@ -3,10 +3,10 @@
 use itd3_core::weights::{encode, LayerParams, LayerWeights};
 use itd3_core::{Arch, Encoding, ModelSpec, ObsSpec, WeightError, WeightFile};
 
-use crate::agent::Policy;
-use crate::itd3::{Itd3, Itd3Config};
 use crate::nn::Linear;
-use crate::td3::{Td3, Td3Config};
+use crate::rl::agent::Policy;
+use crate::rl::itd3::{Itd3, Itd3Config};
+use crate::rl::td3::{Td3, Td3Config};
 
 /// An agent whose policy can be written as a weight file.
 pub trait Exportable {

@@ -17,12 +17,12 @@ use std::path::Path;
 use nalgebra::{Point2, Vector2};
 use serde::Serialize;
 
-use crate::agent::Policy;
+use crate::env::world::NavWorld;
 use crate::env::Outcome;
-use crate::eval::{evaluate, EvalReport};
-use crate::render::{draw_episodes, EpisodeTrace, RenderError};
-use crate::seeds::EpisodeSet;
-use crate::world::NavWorld;
+use crate::report::render::{draw_episodes, EpisodeTrace, RenderError};
+use crate::rl::agent::Policy;
+use crate::rl::eval::{evaluate, EvalReport};
+use crate::rl::seeds::EpisodeSet;
 
 /// Why an episode failed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize)]
@@ -296,8 +296,8 @@ pub fn scan_points(world: &NavWorld) -> Vec<Point2<f32>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::env::world::{Circle, WorldConfig};
     use crate::env::Env;
-    use crate::world::{Circle, WorldConfig};
     use itd3_core::Pose2;
 
     fn empty() -> NavWorld {

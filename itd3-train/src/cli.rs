@@ -1,0 +1,1175 @@
+//! The `itd3-train` command line: its arguments ([`Cli`]) and the commands they run, which
+//! train TD3/ITD3 navigation policies on the CPU, evaluate weight files through the embedded
+//! runtime, export weight files, compare algorithms, ship weight files and drive
+//! hardware-in-the-loop episodes. With no arguments it trains ITD3 (compact preset) on the
+//! built-in world.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use crate::env::world::{GeneratorConfig, NavWorld, WorldConfig};
+use crate::hil::{self, qemu::Qemu, Board, Input, Spread};
+use crate::report::compare::{replace_section, results_section, results_table, RunSummary};
+use crate::report::failures::{evaluate_failures, FailureReport};
+use crate::report::plot::{draw_curves, draw_run, Curve};
+use crate::report::render::{draw_episodes, EpisodeTrace};
+use crate::report::ship::{evaluate_rooms, ShippedFile};
+use crate::rl::eval::{evaluate, EvalReport};
+use crate::rl::seeds::EpisodeSet;
+use crate::rl::train::{LoopState, MetricsRow, Trainer};
+use crate::run::export::weight_file;
+use crate::run::{
+    create_run_dir, evaluate_file, export_both, obs_dim, read_checkpoint, read_config,
+    write_checkpoint, write_config, write_metrics, Algo, AnyAgent, BestPolicy, Checkpoint,
+    PresetName, RunConfig, RunDir, RunError, RuntimePolicy, DEFAULT_GENERATED_SHARE,
+};
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use itd3_core::Encoding;
+use serde::Serialize;
+
+/// `println!` that ignores a closed stdout (e.g. piped into `head`) instead of panicking.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout().lock(), $($arg)*);
+    }};
+}
+
+#[derive(Parser)]
+#[command(
+    name = "itd3-train",
+    version,
+    about = "Train, evaluate and export ITD3/TD3 mapless-navigation policies."
+)]
+/// The command line's arguments.
+pub struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Train a policy (the default command).
+    Train(TrainArgs),
+    /// Evaluate a weight file through itd3-embedded, the code that runs on the robot.
+    Eval(EvalArgs),
+    /// Write a weight file from a run's checkpoint.
+    Export(ExportArgs),
+    /// Train several algorithms over several seeds and compare them.
+    Compare(CompareArgs),
+    /// Copy a finished run's weight files into weights/ with metadata, and regenerate
+    /// weights/README.md from all metadata there.
+    Ship(ShipArgs),
+    /// Rewrite weight files of an older format version in the current one, in place
+    /// (atomically; every value unchanged).
+    Upgrade(UpgradeArgs),
+    /// Hardware in the loop: drive held-out episodes with every action from the `hil` firmware,
+    /// under QEMU (`--qemu`) or on a real board (`--port`); reports what `eval` does, plus
+    /// per-step round trips, and fails if any action differs from the host runtime's.
+    Hil(HilArgs),
+}
+
+#[derive(Args)]
+#[command(group(clap::ArgGroup::new("board").required(true).args(["qemu", "port"])))]
+struct HilArgs {
+    /// Run the firmware on QEMU's emulated Cortex-M4F (mps2-an386).
+    #[arg(long)]
+    qemu: bool,
+    /// Serial port of a real board running the hil firmware (e.g. /dev/ttyACM0).
+    #[arg(long)]
+    port: Option<String>,
+    /// Baud rate of --port.
+    #[arg(long, default_value_t = 115_200, value_parser = clap::value_parser!(u32).range(1..))]
+    baud: u32,
+    /// Firmware for --qemu; the one `cd itd3-firmware && cargo build --release --bin hil`
+    /// builds if omitted.
+    #[arg(long)]
+    firmware: Option<PathBuf>,
+    /// The weight file the board must carry (it is refused otherwise); also the host's
+    /// reference for the bit-for-bit check.
+    #[arg(long, default_value = "weights/itd3-compact-f32.itd3")]
+    weights: PathBuf,
+    /// World file, or `default` / `generated` for a built-in world; `default` if omitted.
+    #[arg(long)]
+    world: Option<PathBuf>,
+    /// Held-out episodes.
+    #[arg(long, default_value_t = 200, value_parser = clap::value_parser!(u64).range(1..))]
+    episodes: u64,
+    /// Evaluation seed (selects the held-out episodes, as for `eval`).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// What the board gets each step: the raw scan (it bins it itself) or the observation.
+    #[arg(long, value_enum, default_value = "scan")]
+    input: Input,
+    /// Milliseconds to wait for each reply before giving up on the board.
+    #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..))]
+    timeout_ms: u64,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct UpgradeArgs {
+    /// Weight files to rewrite.
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+}
+
+#[derive(Args)]
+struct ShipArgs {
+    /// Finished run directory (holding policy.itd3, policy-int8.itd3 and checkpoint.bin).
+    #[arg(long, required_unless_present = "refresh")]
+    run: Option<PathBuf>,
+    /// Base name of the shipped files: NAME-f32.itd3, NAME-int8.itd3 (and their .toml).
+    #[arg(long, required_unless_present = "refresh")]
+    name: Option<String>,
+    /// The command that trained the run, as a user would type it (recorded in the metadata).
+    #[arg(long, required_unless_present = "refresh")]
+    command: Option<String>,
+    /// Instead of shipping a run, re-evaluate every file already in the weights directory
+    /// (after a change to the worlds) and rewrite its metadata and the README.
+    #[arg(long, conflicts_with_all = ["run", "name", "command"])]
+    refresh: bool,
+    /// Also ship the int8 file.
+    #[arg(long)]
+    int8: bool,
+    /// World file the run trained on, or `default` / `generated`; `default` if omitted.
+    #[arg(long)]
+    world: Option<PathBuf>,
+    /// Held-out test episodes for the recorded figures.
+    #[arg(long, default_value_t = 1000, value_parser = count)]
+    episodes: usize,
+    /// The weights directory.
+    #[arg(long, default_value = "weights")]
+    dir: PathBuf,
+}
+
+#[derive(Args, Clone)]
+struct TrainArgs {
+    /// Algorithm: td3, itd3, or an ITD3 ablation: itd3-no-intrinsic, itd3-no-mmd,
+    /// itd3-running-max (the paper's intrinsic normaliser read literally).
+    #[arg(long, value_enum, default_value = "itd3")]
+    algo: Algo,
+    /// Network widths: compact (64/64) or paper (256/256).
+    #[arg(long, value_enum, default_value = "compact")]
+    preset: PresetName,
+    /// World file (TOML or JSON), or `default` / `generated` for a built-in world; `default`
+    /// if omitted.
+    #[arg(long)]
+    world: Option<PathBuf>,
+    /// Environment steps to train for (the default fits in about 15 minutes on 2 cores).
+    #[arg(long, default_value_t = 350_000, value_parser = count)]
+    steps: usize,
+    /// Run seed (weights, exploration, training episodes).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Threads for the updates.
+    #[arg(long, default_value_t = 2, value_parser = count)]
+    threads: usize,
+    /// Steps between validation evaluations, metrics rows and checkpoints.
+    #[arg(long, default_value_t = 10_000, value_parser = count)]
+    eval_every: usize,
+    /// Validation episodes per evaluation during training (the best evaluation picks the
+    /// exported policy; validation episodes are never test episodes).
+    #[arg(long, default_value_t = 100, value_parser = count)]
+    eval_episodes: usize,
+    /// Held-out episodes of the final evaluation.
+    #[arg(long, default_value_t = 1000, value_parser = count)]
+    final_episodes: usize,
+    /// Share of training episodes in procedural rooms (0: the world's own room only, as in the
+    /// paper).
+    #[arg(long, default_value_t = DEFAULT_GENERATED_SHARE)]
+    generated_share: f32,
+    /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
+    /// an existing run directory is never overwritten.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Continue the run in this directory from its checkpoint (other flags are ignored).
+    #[arg(long, conflicts_with = "config")]
+    resume: Option<PathBuf>,
+    /// With --resume: first raise the run's total steps to this many (a finished run then
+    /// trains on; its config.toml is rewritten to say so).
+    #[arg(long, requires = "resume")]
+    extend_to: Option<usize>,
+    /// Train the run this configuration file describes (a run directory's config.toml, to
+    /// rerun it exactly or with edited hyper-parameters); only --out and --quiet still apply.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// No progress bar (for logs).
+    #[arg(long)]
+    quiet: bool,
+}
+
+impl Default for TrainArgs {
+    fn default() -> Self {
+        let Cli {
+            command: Some(Command::Train(a)),
+        } = Cli::parse_from(["itd3-train", "train"])
+        else {
+            unreachable!("clap parses the default train command")
+        };
+        a
+    }
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    /// Weight file to evaluate.
+    #[arg(long)]
+    weights: PathBuf,
+    /// World file, or `default` / `generated` for a built-in world; `default` if omitted.
+    #[arg(long)]
+    world: Option<PathBuf>,
+    /// Held-out episodes.
+    #[arg(long, default_value_t = 1000, value_parser = count)]
+    episodes: usize,
+    /// Evaluation seed (selects the held-out episodes).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+    /// Also write a picture of each failed episode and a table of their causes
+    /// (`causes.csv`) into this directory.
+    #[arg(long)]
+    failures: Option<PathBuf>,
+    /// With --failures: draw at most this many episodes.
+    #[arg(long, default_value_t = 200, requires = "failures")]
+    pictures: usize,
+}
+
+#[derive(Args)]
+struct ExportArgs {
+    /// Run directory holding checkpoint.bin.
+    #[arg(long)]
+    checkpoint: PathBuf,
+    /// Write int8 weights with per-row scales instead of f32.
+    #[arg(long)]
+    int8: bool,
+    /// Output weight file.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Args)]
+struct CompareArgs {
+    /// Algorithms to compare.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "td3,itd3")]
+    algos: Vec<Algo>,
+    /// Seeds per algorithm (0, 1, …).
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u64).range(1..))]
+    seeds: u64,
+    /// Network widths.
+    #[arg(long, value_enum, default_value = "compact")]
+    preset: PresetName,
+    /// World file, or `default` / `generated` for a built-in world; `default` if omitted.
+    #[arg(long)]
+    world: Option<PathBuf>,
+    /// Environment steps per run.
+    #[arg(long, default_value_t = 300_000, value_parser = count)]
+    steps: usize,
+    /// Held-out episodes of each final evaluation.
+    #[arg(long, default_value_t = 1000, value_parser = count)]
+    final_episodes: usize,
+    /// Threads per run.
+    #[arg(long, default_value_t = 2, value_parser = count)]
+    threads: usize,
+    /// Output directory (one run directory per algorithm and seed, plus the comparison).
+    #[arg(long, default_value = "runs/compare")]
+    out: PathBuf,
+    /// Share of training episodes in procedural rooms (0: the world's own room only).
+    #[arg(long, default_value_t = DEFAULT_GENERATED_SHARE)]
+    generated_share: f32,
+    /// Name of the README section to write (default: WORLD-PRESET, with `-share<S>` for a
+    /// non-default training mix).
+    #[arg(long, requires = "readme")]
+    section: Option<String>,
+    /// Runs trained at the same time (each on --threads threads).
+    #[arg(long, default_value_t = 1, value_parser = count)]
+    jobs: usize,
+    /// Also write the results into this README, between the markers
+    /// `<!-- results:WORLD-PRESET:begin -->` and `…:end -->` (appended if missing), with the
+    /// plot copied to docs/results/ beside it.
+    #[arg(long)]
+    readme: Option<PathBuf>,
+}
+
+/// The JSON `eval --json` prints.
+#[derive(Serialize)]
+struct EvalJson {
+    success_rate: f64,
+    collision_rate: f64,
+    timeout_rate: f64,
+    mean_steps_to_goal: Option<f64>,
+    episodes: usize,
+}
+
+/// `report.json` of a run.
+#[derive(Serialize)]
+struct Report {
+    algo: &'static str,
+    preset: PresetName,
+    seed: u64,
+    steps: usize,
+    /// Step of the exported policy: the evaluation with the best validation result.
+    kept_step: usize,
+    wall_seconds: f64,
+    world: String,
+    /// Final evaluation of the f32 weight file through itd3-embedded.
+    f32: EvalReport,
+    /// The same for the int8 file.
+    int8: EvalReport,
+}
+
+/// A count of at least one, for clap: `--steps 0` and friends are refused with a message.
+fn count(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+/// A world file, or a built-in world by name (`default`, `generated`); the default world if
+/// none is given.
+fn load_world(path: &Option<PathBuf>) -> Result<WorldConfig, RunError> {
+    Ok(match path.as_ref().map(|p| (p, p.to_str())) {
+        None | Some((_, Some("default"))) => WorldConfig::default(),
+        Some((_, Some("generated"))) => WorldConfig::generated(),
+        Some((p, _)) => WorldConfig::from_path(p)?,
+    })
+}
+
+/// Runs the command `cli` names; errors are printed and give a failing exit code.
+pub fn run(cli: Cli) -> ExitCode {
+    let result = match cli.command {
+        None => train(TrainArgs::default()).map(|_| ()),
+        Some(Command::Train(a)) => train(a).map(|_| ()),
+        Some(Command::Eval(a)) => eval(a),
+        Some(Command::Export(a)) => export(a),
+        Some(Command::Compare(a)) => compare(a),
+        Some(Command::Ship(a)) => ship(a),
+        Some(Command::Upgrade(a)) => upgrade(a),
+        Some(Command::Hil(a)) => hil(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn percent(x: f64) -> String {
+    format!("{:.1} %", 100.0 * x)
+}
+
+/// Trains (or resumes) a run; returns its directory and final report.
+fn train(args: TrainArgs) -> Result<(RunDir, EvalReport), RunError> {
+    let (dir, cfg, checkpoint) = match &args.resume {
+        Some(d) => {
+            let dir = RunDir(d.clone());
+            let mut cfg = read_config(&dir.config())?;
+            let mut ck = read_checkpoint(&dir.checkpoint())?;
+            if ck.config != cfg {
+                return Err(RunError::Run(format!(
+                    "{} does not match the checkpoint's configuration",
+                    dir.config().display()
+                )));
+            }
+            if let Some(total) = args.extend_to {
+                if total < ck.state.step {
+                    return Err(RunError::Run(format!(
+                        "--extend-to {total} is below the {} steps already trained",
+                        ck.state.step
+                    )));
+                }
+                cfg.train.total_steps = total;
+                ck.config.train.total_steps = total;
+                write_config(&dir.config(), &cfg)?;
+            }
+            (dir, cfg, Some(ck))
+        }
+        None => {
+            let cfg = match &args.config {
+                Some(path) => read_config(path)?,
+                None => {
+                    let world = load_world(&args.world)?;
+                    let mut cfg = RunConfig::new(args.algo, args.preset, world);
+                    cfg.threads = args.threads;
+                    cfg.final_eval_episodes = args.final_episodes;
+                    cfg.train.total_steps = args.steps;
+                    cfg.train.seed = args.seed;
+                    cfg.train.eval_every = args.eval_every;
+                    cfg.train.eval_episodes = args.eval_episodes;
+                    cfg.train_generator =
+                        (args.generated_share != 0.0).then_some(GeneratorConfig {
+                            share: args.generated_share,
+                            ..GeneratorConfig::default()
+                        });
+                    cfg
+                }
+            };
+            // without --out: runs/<algo>-<preset>-seed<seed>, or -2, -3, … if that run exists
+            let out = args.out.clone().unwrap_or_else(|| {
+                let base = format!(
+                    "runs/{}-{}-seed{}",
+                    cfg.algo.name(),
+                    cfg.preset.preset().name(),
+                    cfg.train.seed
+                );
+                (1..)
+                    .map(|k| {
+                        if k == 1 {
+                            PathBuf::from(&base)
+                        } else {
+                            PathBuf::from(format!("{base}-{k}"))
+                        }
+                    })
+                    .find(|p| !p.join("config.toml").exists())
+                    .unwrap_or_else(|| PathBuf::from(&base))
+            });
+            cfg.validate()?;
+            let dir = create_run_dir(&out)?;
+            write_config(&dir.config(), &cfg)?;
+            (dir, cfg, None)
+        }
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(cfg.threads)
+        .build()
+        .map_err(|e| RunError::Run(format!("cannot start {} threads: {e}", cfg.threads)))?;
+    pool.install(|| run_training(&dir, &cfg, checkpoint, args.quiet))
+        .map(|report| (dir, report))
+}
+
+fn run_training(
+    dir: &RunDir,
+    cfg: &RunConfig,
+    checkpoint: Option<Checkpoint>,
+    quiet: bool,
+) -> Result<EvalReport, RunError> {
+    let world = NavWorld::new(cfg.training_world())?;
+    let mut agent = AnyAgent::new(cfg, obs_dim(&cfg.world));
+    let (replay, state, mut best) = match checkpoint {
+        Some(ck) => {
+            agent.restore(ck.agent).map_err(RunError::Run)?;
+            (Some(ck.replay), ck.state, ck.best)
+        }
+        None => (None, LoopState::default(), None),
+    };
+    let mut trainer = Trainer::new(cfg.train, agent, world, replay, state);
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(cfg.train.total_steps as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} steps  {per_sec}  ETA {eta}  {msg}")
+            .expect("valid template"),
+    );
+    bar.set_position(trainer.state.step as u64);
+    out!(
+        "training {} ({}) for {} steps on world `{}` → {}",
+        cfg.algo.name(),
+        cfg.preset.preset().name(),
+        cfg.train.total_steps,
+        cfg.world.name,
+        dir.0.display()
+    );
+    while !trainer.finished() {
+        let row = trainer.step();
+        if trainer.state.step % 100 == 0 {
+            bar.set_position(trainer.state.step as u64);
+        }
+        if let Some(row) = row {
+            bar.set_message(format!(
+                "validation success {}",
+                percent(row.eval.success_rate)
+            ));
+            if quiet {
+                log_row(dir, &row);
+            }
+            BestPolicy::offer(&mut best, &row, &trainer.agent);
+            write_metrics(&dir.metrics(), &trainer.state.metrics)?;
+            let ck = Checkpoint {
+                config: cfg.clone(),
+                agent: trainer.agent.snapshot(),
+                state: trainer.checkpoint_state(),
+                replay: trainer.replay.clone(),
+                best: best.clone(),
+            };
+            write_checkpoint(&dir.checkpoint(), &ck)?;
+        }
+    }
+    bar.finish_and_clear();
+    let wall = trainer.wall_seconds();
+    // export the policy with the best validation result
+    let (kept, kept_step) = match best {
+        Some(b) => {
+            let mut a = AnyAgent::new(cfg, obs_dim(&cfg.world));
+            a.restore(b.agent).map_err(RunError::Run)?;
+            (a, b.step)
+        }
+        None => (trainer.agent, trainer.state.step),
+    };
+    finish_run(dir, cfg, &kept, kept_step, &trainer.state.metrics, wall)
+}
+
+fn log_row(dir: &RunDir, r: &MetricsRow) {
+    out!(
+        "{}: step {:>8}  validation success {:>6}  collision {:>6}  timeout {:>6}  return {:>8.1}  critic loss {:.3}  Q {:.2}  {:.0} s",
+        dir.0.display(),
+        r.step,
+        percent(r.eval.success_rate),
+        percent(r.eval.collision_rate),
+        percent(r.eval.timeout_rate),
+        r.eval.mean_return,
+        r.critic_loss,
+        r.q_mean,
+        r.wall_seconds
+    );
+}
+
+/// Exports, evaluates through the runtime, draws and reports.
+fn finish_run(
+    dir: &RunDir,
+    cfg: &RunConfig,
+    agent: &AnyAgent,
+    kept_step: usize,
+    rows: &[MetricsRow],
+    wall: f64,
+) -> Result<EvalReport, RunError> {
+    let obs = cfg.world.obs_spec();
+    export_both(agent, &obs, dir)?;
+    let n = cfg.final_eval_episodes;
+    let read = |e| {
+        std::fs::read(dir.weights(e)).map_err(|source| RunError::Io {
+            what: "cannot read",
+            path: dir.weights(e).display().to_string(),
+            source,
+        })
+    };
+    let f32_report = evaluate_file(&read(Encoding::F32)?, &cfg.world, n, 0)?;
+    let int8_report = evaluate_file(&read(Encoding::Int8)?, &cfg.world, n, 0)?;
+    let mut plots = draw_run(&dir.plots(), rows).unwrap_or_else(|e| {
+        eprintln!("warning: plots not drawn: {e}");
+        Vec::new()
+    });
+    // trajectories of six held-out episodes, through the runtime
+    let mut env = NavWorld::new(cfg.world.clone())?;
+    let bytes = read(Encoding::F32)?;
+    let mut policy = crate::run::RuntimePolicy::load(&bytes, &obs)?;
+    let mut traces: Vec<EpisodeTrace> = Vec::new();
+    evaluate(
+        &mut policy,
+        &mut env,
+        6,
+        EpisodeSet::Test(0),
+        |k, w, outcome| {
+            if traces.len() <= k {
+                traces.push(EpisodeTrace::begin(w));
+            } else {
+                traces[k].record(w);
+                traces[k].outcome = outcome;
+            }
+        },
+    );
+    let traj = dir.plots().join("trajectories.png");
+    match draw_episodes(&traces, &traj) {
+        Ok(()) => plots.push(traj),
+        Err(e) => eprintln!("warning: {e}"),
+    }
+    let report = Report {
+        algo: cfg.algo.name(),
+        preset: cfg.preset,
+        seed: cfg.train.seed,
+        steps: cfg.train.total_steps,
+        kept_step,
+        wall_seconds: wall,
+        world: cfg.world.name.clone(),
+        f32: f32_report,
+        int8: int8_report,
+    };
+    let json = serde_json::to_string_pretty(&report).unwrap_or_default();
+    crate::run::write_atomic(&dir.0.join("report.json"), json.as_bytes())?;
+    let md = format!(
+        "# {} ({}) on `{}`, seed {}\n\n{} steps in {:.0} s of training; the policy kept is the one from step {} (best on the validation episodes).\n\nHeld-out test evaluation over {} episodes, through itd3-embedded:\n\n\
+| encoding | success | collision | timeout | collision + timeout | mean steps to goal |\n|---|---:|---:|---:|---:|---:|\n\
+| f32 | {} | {} | {} | {} | {} |\n| int8 | {} | {} | {} | {} | {} |\n\nPaper (ROS2/Gazebo, 100 episodes): 93.14 % success, 6.84 % collision incl. timeouts, 12.91 steps.\n",
+        report.algo, cfg.preset.preset().name(), report.world, report.seed, report.steps, wall, kept_step, n,
+        percent(f32_report.success_rate), percent(f32_report.collision_rate), percent(f32_report.timeout_rate),
+        percent(f32_report.collision_or_timeout_rate), steps_str(f32_report.mean_steps_to_goal),
+        percent(int8_report.success_rate), percent(int8_report.collision_rate), percent(int8_report.timeout_rate),
+        percent(int8_report.collision_or_timeout_rate), steps_str(int8_report.mean_steps_to_goal),
+    );
+    crate::run::write_atomic(&dir.0.join("report.md"), md.as_bytes())?;
+    out!("\n{md}");
+    out!("run directory: {}", dir.0.display());
+    out!(
+        "  weights: {} and {}",
+        dir.weights(Encoding::F32).display(),
+        dir.weights(Encoding::Int8).display()
+    );
+    out!(
+        "  metrics: {}; report: report.json, report.md",
+        dir.metrics().display()
+    );
+    for p in &plots {
+        out!("  plot: {}", p.display());
+    }
+    Ok(f32_report)
+}
+
+/// The rates of a report, as `eval` and `hil` print them.
+fn rates(r: &EvalReport) -> String {
+    format!(
+        "success {}, collision {}, timeout {} (collision + timeout {}), mean steps to goal {}",
+        percent(r.success_rate),
+        percent(r.collision_rate),
+        percent(r.timeout_rate),
+        percent(r.collision_or_timeout_rate),
+        steps_str(r.mean_steps_to_goal)
+    )
+}
+
+fn steps_str(s: Option<f64>) -> String {
+    s.map(|v| format!("{v:.1}")).unwrap_or_else(|| "–".into())
+}
+
+/// `eval --failures`: the evaluation with a picture per failed episode and the causes table.
+fn evaluate_failures_file(
+    bytes: &[u8],
+    world: &WorldConfig,
+    args: &EvalArgs,
+    dir: &Path,
+) -> Result<FailureReport, RunError> {
+    std::fs::create_dir_all(dir).map_err(|source| RunError::Io {
+        what: "cannot create failures directory",
+        path: dir.display().to_string(),
+        source,
+    })?;
+    let mut env = NavWorld::new(world.clone())?;
+    let mut policy = RuntimePolicy::load(bytes, env.obs_spec())?;
+    let set = EpisodeSet::Test(args.seed);
+    evaluate_failures(
+        &mut policy,
+        &mut env,
+        args.episodes,
+        set,
+        dir,
+        args.pictures,
+    )
+    .map_err(|e| RunError::Run(e.to_string()))
+}
+
+fn eval(args: EvalArgs) -> Result<(), RunError> {
+    let world = load_world(&args.world)?;
+    let bytes = std::fs::read(&args.weights).map_err(|source| RunError::Io {
+        what: "cannot read weight file",
+        path: args.weights.display().to_string(),
+        source,
+    })?;
+    let r = match &args.failures {
+        None => evaluate_file(&bytes, &world, args.episodes, args.seed)?,
+        Some(dir) => {
+            let report = evaluate_failures_file(&bytes, &world, &args, dir)?;
+            out!("{}", report.table_text().trim_end());
+            report.eval
+        }
+    };
+    if args.json {
+        out!(
+            "{}",
+            serde_json::to_string(&eval_json(&r)).unwrap_or_default()
+        );
+    } else {
+        out!(
+            "{} held-out episodes on `{}`: {}",
+            r.episodes,
+            world.name,
+            rates(&r)
+        );
+    }
+    Ok(())
+}
+
+/// The JSON `hil --json` prints: `eval`'s, plus the board and its timings.
+#[derive(Serialize)]
+struct HilJson {
+    #[serde(flatten)]
+    eval: EvalJson,
+    hil: HilFigures,
+}
+
+#[derive(Serialize)]
+struct HilFigures {
+    board: &'static str,
+    input: Input,
+    steps: usize,
+    /// Steps whose action differed from the host runtime's in any bit.
+    action_mismatches: usize,
+    round_trip_us: Option<Spread>,
+    act_cycles: Option<Spread>,
+}
+
+fn eval_json(r: &EvalReport) -> EvalJson {
+    EvalJson {
+        success_rate: r.success_rate,
+        collision_rate: r.collision_rate,
+        timeout_rate: r.timeout_rate,
+        mean_steps_to_goal: r.mean_steps_to_goal,
+        episodes: r.episodes,
+    }
+}
+
+/// Set by Ctrl-C during `hil`: the run stops at the next wait and QEMU is stopped.
+static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+
+fn hil(args: HilArgs) -> Result<(), RunError> {
+    let world = load_world(&args.world)?;
+    let weights = std::fs::read(&args.weights).map_err(|source| RunError::Io {
+        what: "cannot read weight file",
+        path: args.weights.display().to_string(),
+        source,
+    })?;
+    let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::Relaxed));
+    let timeout = Duration::from_millis(args.timeout_ms);
+    let episodes = args.episodes as usize;
+    let (report, board) = if let Some(port) = &args.port {
+        let link = hil::open_serial(port, args.baud)?;
+        let mut board = Board::connect(link, timeout, Some(&INTERRUPTED))?;
+        let r = hil::run_episodes(
+            &mut board, &weights, &world, episodes, args.seed, args.input,
+        )?;
+        (r, "serial")
+    } else {
+        let firmware = args
+            .firmware
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(hil::qemu::DEFAULT_FIRMWARE));
+        let (_qemu, link) = Qemu::start(&firmware)?;
+        let mut board = Board::connect(link, timeout, Some(&INTERRUPTED))?;
+        let r = hil::run_episodes(
+            &mut board, &weights, &world, episodes, args.seed, args.input,
+        )?;
+        (r, "qemu mps2-an386 (Cortex-M4F)")
+    };
+    let r = &report.eval;
+    if args.json {
+        let j = HilJson {
+            eval: eval_json(r),
+            hil: HilFigures {
+                board,
+                input: args.input,
+                steps: report.steps,
+                action_mismatches: report.mismatches,
+                round_trip_us: report.round_trip_us,
+                act_cycles: report.act_cycles,
+            },
+        };
+        out!("{}", serde_json::to_string(&j).unwrap_or_default());
+    } else {
+        out!(
+            "{} held-out episodes on `{}`, every action from the board ({board}): {}",
+            r.episodes,
+            world.name,
+            rates(r)
+        );
+        if let Some(t) = report.round_trip_us {
+            out!(
+                "round trip per step: median {:.0} µs, p99 {:.0} µs, max {:.0} µs over {} steps",
+                t.median,
+                t.p99,
+                t.max,
+                report.steps
+            );
+        }
+        if let Some(c) = report.act_cycles {
+            out!("cycles per act: median {:.0}, max {:.0}", c.median, c.max);
+        }
+        out!(
+            "actions bit-identical to the host runtime: {} of {} steps",
+            report.steps - report.mismatches,
+            report.steps
+        );
+    }
+    if report.mismatches > 0 {
+        return Err(RunError::Run(format!(
+            "{} of {} board actions differ from the host runtime's",
+            report.mismatches, report.steps
+        )));
+    }
+    Ok(())
+}
+
+fn export(args: ExportArgs) -> Result<(), RunError> {
+    let dir = RunDir(args.checkpoint.clone());
+    let ck = read_checkpoint(&dir.checkpoint())?;
+    let mut agent = AnyAgent::new(&ck.config, obs_dim(&ck.config.world));
+    agent.restore(ck.agent).map_err(RunError::Run)?;
+    let enc = if args.int8 {
+        Encoding::Int8
+    } else {
+        Encoding::F32
+    };
+    let bytes = weight_file(&agent, &ck.config.world.obs_spec(), enc)
+        .map_err(|e| RunError::Weights(e.to_string()))?;
+    crate::run::write_atomic(&args.out, &bytes)?;
+    out!(
+        "wrote {} ({} bytes, {:?})",
+        args.out.display(),
+        bytes.len(),
+        enc
+    );
+    Ok(())
+}
+
+fn upgrade(args: UpgradeArgs) -> Result<(), RunError> {
+    for path in &args.files {
+        let bytes = std::fs::read(path).map_err(|source| RunError::Io {
+            what: "cannot read weight file",
+            path: path.display().to_string(),
+            source,
+        })?;
+        let current = itd3_core::weights::upgrade(&bytes)
+            .map_err(|e| RunError::Weights(format!("{}: {e}", path.display())))?;
+        let version = itd3_core::weights::FORMAT_VERSION;
+        if current == bytes {
+            out!("{}: already format version {version}", path.display());
+        } else {
+            crate::run::write_atomic(path, &current)?;
+            out!("{}: rewritten in format version {version}", path.display());
+        }
+    }
+    Ok(())
+}
+
+/// Trains (or resumes, or reuses when finished) the run of `algo` and `seed` in a comparison.
+fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, RunError> {
+    let out = args.out.join(format!("{}-seed{seed}", algo.name()));
+    let t = TrainArgs {
+        algo,
+        preset: args.preset,
+        world: args.world.clone(),
+        steps: args.steps,
+        seed,
+        threads: args.threads,
+        final_episodes: args.final_episodes,
+        generated_share: args.generated_share,
+        out: Some(out.clone()),
+        quiet: true,
+        ..TrainArgs::default()
+    };
+    let (dir, report) = match read_config(&out.join("config.toml")) {
+        Ok(_) if out.join("report.json").exists() => {
+            // a finished run from an earlier compare: re-evaluate its weight file
+            let dir = RunDir(out.clone());
+            let path = dir.weights(Encoding::F32);
+            let bytes = std::fs::read(&path).map_err(|source| RunError::Io {
+                what: "cannot read",
+                path: path.display().to_string(),
+                source,
+            })?;
+            let world = load_world(&args.world)?;
+            let r = evaluate_file(&bytes, &world, args.final_episodes, 0)?;
+            (dir, r)
+        }
+        Ok(_) => train(TrainArgs {
+            resume: Some(out.clone()),
+            ..t
+        })?,
+        Err(_) => train(t)?,
+    };
+    let ck = read_checkpoint(&dir.checkpoint())?;
+    let metrics = &ck.state.metrics;
+    out!(
+        "{}: success {}, collision {}, timeout {}",
+        out.display(),
+        percent(report.success_rate),
+        percent(report.collision_rate),
+        percent(report.timeout_rate)
+    );
+    Ok(RunSummary {
+        report,
+        steps: ck.state.step,
+        wall_seconds: metrics.last().map_or(0.0, |r| r.wall_seconds),
+        curve: metrics
+            .iter()
+            .map(|r| (r.step as f64, r.eval.success_rate))
+            .collect(),
+    })
+}
+
+/// The README section of a comparison: `WORLD-PRESET`, with `-share<S>` when the training mix
+/// is not the default.
+fn section_label(world: &str, preset: &str, share: f32) -> String {
+    if share == DEFAULT_GENERATED_SHARE {
+        format!("{world}-{preset}")
+    } else {
+        format!("{world}-{preset}-share{share}")
+    }
+}
+
+fn compare(args: CompareArgs) -> Result<(), RunError> {
+    let world = load_world(&args.world)?;
+    std::fs::create_dir_all(&args.out).map_err(|source| RunError::Io {
+        what: "cannot create",
+        path: args.out.display().to_string(),
+        source,
+    })?;
+    // every (algorithm, seed), run `jobs` at a time
+    let work: Vec<(Algo, u64)> = args
+        .algos
+        .iter()
+        .flat_map(|&a| (0..args.seeds).map(move |s| (a, s)))
+        .collect();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let done: Vec<std::sync::Mutex<Option<Result<RunSummary, RunError>>>> =
+        work.iter().map(|_| std::sync::Mutex::new(None)).collect();
+    std::thread::scope(|scope| {
+        for _ in 0..args.jobs.clamp(1, work.len().max(1)) {
+            scope.spawn(|| loop {
+                let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(&(algo, seed)) = work.get(k) else {
+                    break;
+                };
+                let r = compare_run(&args, algo, seed);
+                if let Ok(mut slot) = done[k].lock() {
+                    *slot = Some(r);
+                }
+            });
+        }
+    });
+    let mut rows: Vec<(Algo, Vec<RunSummary>)> = Vec::new();
+    for (&(algo, _), slot) in work.iter().zip(done) {
+        let summary = slot
+            .into_inner()
+            .ok()
+            .flatten()
+            .unwrap_or_else(|| Err(RunError::Run("a comparison run did not finish".into())))?;
+        match rows.last_mut() {
+            Some((a, runs)) if *a == algo => runs.push(summary),
+            _ => rows.push((algo, vec![summary])),
+        }
+    }
+    let curves: Vec<Curve<'_>> = rows
+        .iter()
+        .map(|(a, runs)| Curve {
+            label: a.name(),
+            runs: runs.iter().map(|r| r.curve.clone()).collect(),
+        })
+        .collect();
+    let plot = draw_curves(
+        &args.out,
+        "success_curves",
+        &format!(
+            "Validation success rate on `{}` over training (mean, min-max over seeds)",
+            world.name
+        ),
+        &curves,
+    )
+    .map_err(RunError::Run)?;
+    let preset = args.preset.preset().name();
+    let table = results_table(&rows);
+    crate::run::write_atomic(&args.out.join("comparison.md"), table.as_bytes())?;
+    out!("{table}\nplot: {}", plot.display());
+    if let Some(readme) = &args.readme {
+        // the plot goes next to the README, under docs/results/
+        let base = readme.parent().unwrap_or(std::path::Path::new(""));
+        let label = args
+            .section
+            .clone()
+            .unwrap_or_else(|| section_label(&world.name, preset, args.generated_share));
+        let rel = format!("docs/results/{label}-success.png");
+        let target = base.join(&rel);
+        let io = |what: &'static str, p: &std::path::Path| {
+            let path = p.display().to_string();
+            move |source| RunError::Io { what, path, source }
+        };
+        if let Some(d) = target.parent() {
+            std::fs::create_dir_all(d).map_err(io("cannot create", d))?;
+        }
+        std::fs::copy(&plot, &target).map_err(io("cannot copy the plot to", &target))?;
+        let doc = std::fs::read_to_string(readme).map_err(io("cannot read", readme))?;
+        let body = results_section(&world.name, preset, args.final_episodes, &rows, &rel);
+        crate::run::write_atomic(readme, replace_section(&doc, &label, &body).as_bytes())?;
+        out!("updated {} (section {label})", readme.display());
+    }
+    Ok(())
+}
+
+/// Writes a shipped file's metadata (and the weight file itself when given).
+fn write_shipped(dir: &Path, meta: &ShippedFile, bytes: Option<&[u8]>) -> Result<(), RunError> {
+    let text =
+        toml::to_string(meta).map_err(|e| RunError::Run(format!("cannot encode metadata: {e}")))?;
+    let path = dir.join(&meta.file);
+    if let Some(bytes) = bytes {
+        crate::run::write_atomic(&path, bytes)?;
+    }
+    crate::run::write_atomic(&path.with_extension("toml"), text.as_bytes())?;
+    let h = &meta.held_out;
+    out!(
+        "shipped {}: success {}, collision {}, timeout {}",
+        path.display(),
+        percent(h.success_rate),
+        percent(h.collision_rate),
+        percent(h.timeout_rate)
+    );
+    Ok(())
+}
+
+/// `ship --refresh`: re-evaluates every shipped file in place.
+fn refresh_shipped(args: &ShipArgs, world: &WorldConfig) -> Result<(), RunError> {
+    for meta_path in shipped_metadata(&args.dir)? {
+        let text = std::fs::read_to_string(&meta_path).map_err(|source| RunError::Io {
+            what: "cannot read",
+            path: meta_path.display().to_string(),
+            source,
+        })?;
+        let mut meta: ShippedFile = toml::from_str(&text).map_err(|e| RunError::Format {
+            what: "weight metadata",
+            path: meta_path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        let weights = args.dir.join(&meta.file);
+        let bytes = std::fs::read(&weights).map_err(|source| RunError::Io {
+            what: "cannot read",
+            path: weights.display().to_string(),
+            source,
+        })?;
+        meta.held_out = evaluate_file(&bytes, world, args.episodes, 0)?;
+        meta.rooms = evaluate_rooms(&bytes, args.episodes)?;
+        write_shipped(&args.dir, &meta, None)?;
+    }
+    Ok(())
+}
+
+/// The `.toml` metadata files of a weights directory.
+fn shipped_metadata(dir: &Path) -> Result<Vec<PathBuf>, RunError> {
+    let list = |source| RunError::Io {
+        what: "cannot list",
+        path: dir.display().to_string(),
+        source,
+    };
+    let mut v = Vec::new();
+    for e in std::fs::read_dir(dir).map_err(list)? {
+        let p = e.map_err(list)?.path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            v.push(p);
+        }
+    }
+    v.sort();
+    Ok(v)
+}
+
+fn ship(args: ShipArgs) -> Result<(), RunError> {
+    let io = |what: &'static str, p: &std::path::Path| {
+        let path = p.display().to_string();
+        move |source| RunError::Io { what, path, source }
+    };
+    let world = load_world(&args.world)?;
+    if args.refresh {
+        refresh_shipped(&args, &world)?;
+    } else if let (Some(run), Some(name), Some(command)) = (&args.run, &args.name, &args.command) {
+        let run = RunDir(run.clone());
+        let ck = read_checkpoint(&run.checkpoint())?;
+        if world.name != ck.config.world.name {
+            return Err(RunError::Run(format!(
+                "the run trained on world `{}`, not `{}`",
+                ck.config.world.name, world.name
+            )));
+        }
+        let mut encodings = vec![Encoding::F32];
+        if args.int8 {
+            encodings.push(Encoding::Int8);
+        }
+        for enc in encodings {
+            let tag = match enc {
+                Encoding::F32 => "f32",
+                Encoding::Int8 => "int8",
+            };
+            let file = format!("{name}-{tag}.itd3");
+            let src = run.weights(enc);
+            let bytes = std::fs::read(&src).map_err(io("cannot read", &src))?;
+            let held_out = evaluate_file(&bytes, &world, args.episodes, 0)?;
+            let meta = ShippedFile {
+                file: file.clone(),
+                algorithm: ck.config.algo.name().into(),
+                preset: ck.config.preset.preset().name().into(),
+                encoding: tag.into(),
+                seed: ck.config.train.seed,
+                training_steps: ck.state.step,
+                kept_step: ck.best.as_ref().map_or(ck.state.step, |b| b.step),
+                wall_seconds: ck.state.metrics.last().map_or(0.0, |r| r.wall_seconds),
+                threads: ck.config.threads,
+                world: world.name.clone(),
+                command: command.clone(),
+                eval_seed: 0,
+                held_out,
+                rooms: evaluate_rooms(&bytes, args.episodes)?,
+            };
+            write_shipped(&args.dir, &meta, Some(&bytes))?;
+        }
+    }
+    // weights/README.md from every metadata file there
+    let mut all = Vec::new();
+    for p in shipped_metadata(&args.dir)? {
+        let text = std::fs::read_to_string(&p).map_err(io("cannot read", &p))?;
+        let meta: ShippedFile = toml::from_str(&text).map_err(|e| RunError::Format {
+            what: "weight metadata",
+            path: p.display().to_string(),
+            message: e.to_string(),
+        })?;
+        all.push(meta);
+    }
+    all.sort_by(|a, b| a.file.cmp(&b.file));
+    let readme = args.dir.join("README.md");
+    crate::run::write_atomic(&readme, crate::report::ship::readme(&all).as_bytes())?;
+    out!(
+        "wrote {}; now refresh the golden vectors: ITD3_BLESS=1 cargo test -p itd3-tests --test golden",
+        readme.display()
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn zero_counts_are_refused_on_the_command_line() {
+        for args in [
+            &["itd3-train", "train", "--threads", "0"][..],
+            &["itd3-train", "train", "--steps", "0"],
+            &["itd3-train", "train", "--eval-every", "0"],
+            &["itd3-train", "train", "--eval-episodes", "0"],
+            &[
+                "itd3-train",
+                "eval",
+                "--weights",
+                "w.itd3",
+                "--episodes",
+                "0",
+            ],
+            &["itd3-train", "compare", "--seeds", "0"],
+            &["itd3-train", "compare", "--jobs", "0"],
+            &["itd3-train", "hil", "--qemu", "--episodes", "0"],
+        ] {
+            let e = Cli::try_parse_from(args)
+                .err()
+                .unwrap_or_else(|| panic!("{args:?} accepted"));
+            assert_eq!(
+                e.kind(),
+                clap::error::ErrorKind::ValueValidation,
+                "{args:?}"
+            );
+        }
+        assert!(Cli::try_parse_from(["itd3-train", "train", "--threads", "1"]).is_ok());
+    }
+}
