@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::{with_simd, SimdKernel};
+
 /// Adam's state for one network.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Adam {
@@ -71,7 +73,15 @@ impl Adam {
         let chunk = n.div_ceil(threads.max(1)).max(1);
         type Chunk<'a> = (usize, ((&'a mut [f32], &'a mut [f32]), &'a mut [f32]));
         let job = |(c, ((p, m), v)): Chunk<'_>| {
-            k.apply(p, m, v, count, &grad, c * chunk);
+            with_simd(AdamChunk {
+                k: &k,
+                p,
+                m,
+                v,
+                count,
+                grad: &grad,
+                offset: c * chunk,
+            })
         };
         if threads > 1 {
             use rayon::prelude::*;
@@ -117,9 +127,31 @@ struct AdamStep {
     eps: f32,
 }
 
+/// One chunk of an Adam step, as a loop for [`with_simd`].
+struct AdamChunk<'a, 'g, G: Fn(usize) -> &'g [f32]> {
+    k: &'a AdamStep,
+    p: &'a mut [f32],
+    m: &'a mut [f32],
+    v: &'a mut [f32],
+    count: usize,
+    grad: &'a G,
+    offset: usize,
+}
+
+impl<'g, G: Fn(usize) -> &'g [f32]> SimdKernel for AdamChunk<'_, 'g, G> {
+    type Output = ();
+
+    #[inline(always)]
+    fn run(self) {
+        self.k
+            .apply(self.p, self.m, self.v, self.count, self.grad, self.offset);
+    }
+}
+
 impl AdamStep {
     /// Updates `p, m, v` (a chunk starting at `offset` of the full buffers) with the gradient
     /// summed over `grad(0..count)`, in blocks small enough to stay in L1.
+    #[inline(always)]
     fn apply<'g>(
         &self,
         p: &mut [f32],

@@ -11,7 +11,7 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Par};
 
-use super::{view, view_mut, Real};
+use super::{view, view_mut, with_simd, Real, SimdKernel};
 
 /// Kernel matrices kept for the backward pass.
 #[derive(Clone, Debug)]
@@ -24,7 +24,8 @@ pub struct MmdTape<T> {
     /// Squared row norms of X and Y: `(B)`.
     nx: Vec<T>,
     ny: Vec<T>,
-    /// Row sums of Kxx, Kyy, Kxy and column sums of Kxy (backward scratch): `(B)` each.
+    /// Row sums of Kxx, Kyy, Kxy (backward scratch) and column sums of Kxy (from the forward
+    /// pass): `(B)` each.
     sums: [Vec<T>; 4],
     /// The bandwidth used.
     pub bandwidth: T,
@@ -47,6 +48,7 @@ impl<T: Real> MmdTape<T> {
 }
 
 /// Squared norm of every row of a `(B, d)` column-major matrix.
+#[inline(always)]
 fn row_norms<T: Real>(x: &[T], rows: usize, out: &mut [T]) {
     out.fill(T::ZERO);
     for col in x.chunks_exact(rows) {
@@ -75,6 +77,7 @@ pub fn mean_bandwidth<T: Real>(x: &[T], y: &[T], rows: usize) -> T {
 }
 
 /// `K = exp(−(n_a[i] + n_b[j] − 2 G[i, j]) / h)` in place over the Gram matrix `G`.
+#[inline(always)]
 fn kernel_from_gram<T: Real>(g: &mut [T], na: &[T], nb: &[T], rows: usize, h: T) {
     let inv_h = T::ONE / h;
     let two = T::of(2.0);
@@ -86,12 +89,121 @@ fn kernel_from_gram<T: Real>(g: &mut [T], na: &[T], nb: &[T], rows: usize, h: T)
     }
 }
 
+#[inline(always)]
 fn sum<T: Real>(x: &[T]) -> T {
     let mut s = T::ZERO;
     for &v in x {
         s += v;
     }
     s
+}
+
+/// One column block of a kernel matrix, from its Gram block: the kernel in place, the
+/// block's share of the MMD² sum, and (for `Kxy`) its column sums.
+struct KernelBlock<'a, T> {
+    block: &'a mut [T],
+    na: &'a [T],
+    nb: &'a [T],
+    rows: usize,
+    h: T,
+    cs: Option<&'a mut [T]>,
+}
+
+impl<T: Real> SimdKernel for KernelBlock<'_, T> {
+    type Output = T;
+
+    #[inline(always)]
+    fn run(self) -> T {
+        let Self {
+            block,
+            na,
+            nb,
+            rows,
+            h,
+            cs,
+        } = self;
+        kernel_from_gram(block, na, nb, rows, h);
+        match cs {
+            Some(cs) => {
+                for (c, col) in cs.iter_mut().zip(block.chunks_exact(rows)) {
+                    *c = sum(col);
+                }
+                T::of(-2.0) * wide_sum(block)
+            }
+            None => wide_sum(block),
+        }
+    }
+}
+
+/// `acc[i] += x[i]`.
+#[inline(always)]
+fn add_into<T: Real>(acc: &mut [T], x: &[T]) {
+    for (a, &v) in acc.iter_mut().zip(x) {
+        *a += v;
+    }
+}
+
+/// The row sums of the kernel matrices and the diagonal parts of the MMD² gradient.
+struct DiagonalParts<'a, T> {
+    kxx: &'a [T],
+    kyy: &'a [T],
+    kxy: &'a [T],
+    rs: [&'a mut [T]; 3],
+    cs_xy: &'a [T],
+    x: &'a [T],
+    y: &'a [T],
+    dx: &'a mut [T],
+    dy: &'a mut [T],
+    k: T,
+    rows: usize,
+}
+
+impl<T: Real> SimdKernel for DiagonalParts<'_, T> {
+    type Output = ();
+
+    #[inline(always)]
+    fn run(self) {
+        let Self {
+            kxx,
+            kyy,
+            kxy,
+            rs: [rs_xx, rs_yy, rs_xy],
+            cs_xy,
+            x,
+            y,
+            dx,
+            dy,
+            k,
+            rows,
+        } = self;
+        for v in [&mut *rs_xx, &mut *rs_yy, &mut *rs_xy] {
+            v.fill(T::ZERO);
+        }
+        let columns = kxx
+            .chunks_exact(rows)
+            .zip(kyy.chunks_exact(rows))
+            .zip(kxy.chunks_exact(rows));
+        for ((cxx, cyy), cxy) in columns {
+            add_into(rs_xx, cxx);
+            add_into(rs_yy, cyy);
+            add_into(rs_xy, cxy);
+        }
+        // diagonal parts: dx[i, :] += k (rs_xy[i] − rs_xx[i]) x[i, :]
+        for ((dcol, xcol), (dycol, ycol)) in dx
+            .chunks_exact_mut(rows)
+            .zip(x.chunks_exact(rows))
+            .zip(dy.chunks_exact_mut(rows).zip(y.chunks_exact(rows)))
+        {
+            let (rs_xx, rs_xy) = (&rs_xx[..rows], &rs_xy[..rows]);
+            for ((d, &xv), (&a, &b)) in dcol.iter_mut().zip(xcol).zip(rs_xy.iter().zip(rs_xx)) {
+                *d += k * (a - b) * xv;
+            }
+            let (rs_yy, cs_xy) = (&rs_yy[..rows], &cs_xy[..rows]);
+            for ((d, &yv), (&a, &b)) in dycol.iter_mut().zip(ycol).zip(cs_xy.iter().zip(rs_yy)) {
+                *d += k * (a - b) * yv;
+            }
+        }
+    }
 }
 
 /// Number of blocks `par` splits a whole-batch step into (one per thread).
@@ -102,20 +214,42 @@ fn blocks(par: Par) -> usize {
     }
 }
 
-/// Runs every job, on rayon's threads when there is more than one.
-fn run_all<J: Send>(jobs: Vec<J>, f: impl Fn(J) + Sync + Send) {
+/// Runs every job, on rayon's threads when there is more than one; returns their results in
+/// job order.
+fn run_all<J: Send, R: Send>(jobs: Vec<J>, f: impl Fn(J) -> R + Sync + Send) -> Vec<R> {
     if jobs.len() > 1 {
         use rayon::prelude::*;
-        jobs.into_par_iter().for_each(f);
+        jobs.into_par_iter().map(f).collect()
     } else {
-        jobs.into_iter().for_each(f);
+        jobs.into_iter().map(f).collect()
     }
+}
+
+/// Sum with eight independent accumulators (vectorises; fixed order, so deterministic).
+#[inline(always)]
+fn wide_sum<T: Real>(x: &[T]) -> T {
+    let mut acc = [T::ZERO; 8];
+    let mut chunks = x.chunks_exact(8);
+    for c in &mut chunks {
+        for (a, &v) in acc.iter_mut().zip(c) {
+            *a += v;
+        }
+    }
+    let mut s = T::ZERO;
+    for &v in chunks.remainder() {
+        s += v;
+    }
+    for a in acc {
+        s += a;
+    }
+    s
 }
 
 /// `MMD²(X, Y)` for `x, y: (B, d)` with bandwidth `h`; fills the tape for the backward pass.
 ///
 /// With `Par::Rayon(n)` the three kernel matrices are computed as `n` column blocks each, every
-/// block a single-threaded product; each entry is computed the same way whatever `n`.
+/// block a single-threaded product; each entry is computed the same way whatever `n`. The
+/// column sums of `Kxy` the backward pass needs are taken here, block by block.
 pub fn mmd2_forward<T: Real + Send + Sync>(
     x: &[T],
     y: &[T],
@@ -129,22 +263,30 @@ pub fn mmd2_forward<T: Real + Send + Sync>(
     row_norms(y, rows, &mut tape.ny);
     let (xm, ym) = (view(x, rows, dim), view(y, rows, dim));
     let (nx, ny) = (&tape.nx, &tape.ny);
-    // K[:, c0..c0 + len] = kernel(A B[c0..c0 + len]ᵀ): (B, d) · (d, len), one job per block
-    let mut jobs = Vec::new();
     let split = crate::rl::replay::split_rows(rows, blocks(par));
-    for (k, a, b, na, nb) in [
-        (&mut tape.kxx, xm, xm, nx, nx),
-        (&mut tape.kyy, ym, ym, ny, ny),
-        (&mut tape.kxy, xm, ym, nx, ny),
+    // K[:, c0..c0 + len] = kernel(A B[c0..c0 + len]ᵀ): (B, d) · (d, len), one job per block;
+    // each job returns the block's sum, weighted +1 (Kxx, Kyy) or −2 (Kxy)
+    let mut jobs = Vec::new();
+    let mut cs_rest = Some(tape.sums[3].as_mut_slice());
+    for (k, a, b, na, nb, cross) in [
+        (&mut tape.kxx, xm, xm, nx, nx, false),
+        (&mut tape.kyy, ym, ym, ny, ny, false),
+        (&mut tape.kxy, xm, ym, nx, ny, true),
     ] {
         let mut rest = k.as_mut_slice();
+        let mut cs = if cross { cs_rest.take() } else { None };
         for &(c0, len) in &split {
             let (block, tail) = rest.split_at_mut(len * rows);
             rest = tail;
-            jobs.push((block, a, b.subrows(c0, len), na, &nb[c0..c0 + len]));
+            let cs_block = cs.take().map(|c| {
+                let (head, tail) = c.split_at_mut(len);
+                cs = Some(tail);
+                head
+            });
+            jobs.push((block, a, b.subrows(c0, len), na, &nb[c0..c0 + len], cs_block));
         }
     }
-    run_all(jobs, |(block, a, b, na, nb)| {
+    let sums = run_all(jobs, |(block, a, b, na, nb, cs)| {
         let len = nb.len();
         matmul(
             view_mut(block, rows, len),
@@ -154,11 +296,21 @@ pub fn mmd2_forward<T: Real + Send + Sync>(
             T::ONE,
             Par::Seq,
         );
-        kernel_from_gram(block, na, nb, rows, h);
+        with_simd(KernelBlock {
+            block,
+            na,
+            nb,
+            rows,
+            h,
+            cs,
+        })
     });
     tape.bandwidth = h;
-    let b2 = T::of((rows * rows) as f64);
-    (sum(&tape.kxx) + sum(&tape.kyy) - T::of(2.0) * sum(&tape.kxy)) / b2
+    let mut total = T::ZERO;
+    for v in sums {
+        total += v;
+    }
+    total / T::of((rows * rows) as f64)
 }
 
 /// Adds `c · ∂MMD²/∂X` into `dx` and `c · ∂MMD²/∂Y` into `dy`, with `k = 4c / (B² h)`:
@@ -181,35 +333,21 @@ pub fn mmd2_backward<T: Real + Send + Sync>(
     let rows = tape.rows;
     let k = T::of(4.0) * c / (T::of((rows * rows) as f64) * tape.bandwidth);
     let (xm, ym) = (view(x, rows, dim), view(y, rows, dim));
-    // row sums of Kxx, Kyy, Kxy and column sums of Kxy
+    // row sums of Kxx, Kyy, Kxy (the column sums of Kxy come from the forward pass)
     let [rs_xx, rs_yy, rs_xy, cs_xy] = &mut tape.sums;
-    for v in [&mut *rs_xx, &mut *rs_yy, &mut *rs_xy] {
-        v.fill(T::ZERO);
-    }
-    let columns = tape
-        .kxx
-        .chunks_exact(rows)
-        .zip(tape.kyy.chunks_exact(rows))
-        .zip(tape.kxy.chunks_exact(rows));
-    for (((cxx, cyy), cxy), cs) in columns.zip(cs_xy.iter_mut()) {
-        for i in 0..rows {
-            rs_xx[i] += cxx[i];
-            rs_yy[i] += cyy[i];
-            rs_xy[i] += cxy[i];
-        }
-        *cs = sum(cxy);
-    }
-    // diagonal parts: dx[i, :] += k (rs_xy[i] − rs_xx[i]) x[i, :]
-    for ((dcol, xcol), (dycol, ycol)) in dx
-        .chunks_exact_mut(rows)
-        .zip(x.chunks_exact(rows))
-        .zip(dy.chunks_exact_mut(rows).zip(y.chunks_exact(rows)))
-    {
-        for i in 0..rows {
-            dcol[i] += k * (rs_xy[i] - rs_xx[i]) * xcol[i];
-            dycol[i] += k * (cs_xy[i] - rs_yy[i]) * ycol[i];
-        }
-    }
+    with_simd(DiagonalParts {
+        kxx: &tape.kxx,
+        kyy: &tape.kyy,
+        kxy: &tape.kxy,
+        rs: [rs_xx, rs_yy, rs_xy],
+        cs_xy,
+        x,
+        y,
+        dx,
+        dy,
+        k,
+        rows,
+    });
     // matrix parts: dX += k (Kxx X − Kxy Y), dY += k (Kyy Y − Kxyᵀ X), by blocks of rows
     let (kxx, kyy, kxy) = (
         view(&tape.kxx, rows, rows),

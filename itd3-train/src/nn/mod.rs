@@ -104,6 +104,7 @@ impl Real for f32 {
     fn exp(self) -> Self {
         f32::exp(self)
     }
+    #[inline(always)]
     fn kernel_exp(self) -> Self {
         fast_exp_f32(self)
     }
@@ -147,6 +148,53 @@ impl Real for f64 {
     }
     fn min(self, other: Self) -> Self {
         f64::min(self, other)
+    }
+}
+
+/// An elementwise loop worth compiling for wide vector registers: [`with_simd`] runs it with
+/// the widest the CPU has. `run` must be `#[inline(always)]`, as must what it calls, so that
+/// it is compiled inside the dispatching function.
+pub trait SimdKernel {
+    /// What the loop returns.
+    type Output;
+    /// The loop.
+    fn run(self) -> Self::Output;
+}
+
+/// Runs `k` compiled for the widest vector instructions the CPU has (AVX-512, else AVX2); the
+/// build itself targets baseline x86-64. The results are the same bits either way: wider
+/// registers change no rounding (Rust never fuses a multiply and an add, and reductions keep
+/// their order).
+#[inline(always)]
+pub fn with_simd<K: SimdKernel>(k: K) -> K::Output {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F, checked just above.
+            return unsafe { x86::avx512(k) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { x86::avx2(k) };
+        }
+    }
+    k.run()
+}
+
+#[cfg(target_arch = "x86_64")]
+mod x86 {
+    use super::SimdKernel;
+
+    /// `k` with AVX-512F enabled.
+    #[target_feature(enable = "avx512f")]
+    pub unsafe fn avx512<K: SimdKernel>(k: K) -> K::Output {
+        k.run()
+    }
+
+    /// `k` with AVX2 enabled.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn avx2<K: SimdKernel>(k: K) -> K::Output {
+        k.run()
     }
 }
 
