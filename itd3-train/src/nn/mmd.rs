@@ -248,7 +248,7 @@ fn wide_sum<T: Real>(x: &[T]) -> T {
 /// `MMD²(X, Y)` for `x, y: (B, d)` with bandwidth `h`; fills the tape for the backward pass.
 ///
 /// With `Par::Rayon(n)` the three kernel matrices are computed as `n` column blocks each, every
-/// block a single-threaded product; each entry is computed the same way whatever `n`. The
+/// block a single-threaded product (deterministic for a given `n`). The
 /// column sums of `Kxy` the backward pass needs are taken here, block by block.
 pub fn mmd2_forward<T: Real + Send + Sync>(
     x: &[T],
@@ -283,7 +283,14 @@ pub fn mmd2_forward<T: Real + Send + Sync>(
                 cs = Some(tail);
                 head
             });
-            jobs.push((block, a, b.subrows(c0, len), na, &nb[c0..c0 + len], cs_block));
+            jobs.push((
+                block,
+                a,
+                b.subrows(c0, len),
+                na,
+                &nb[c0..c0 + len],
+                cs_block,
+            ));
         }
     }
     let sums = run_all(jobs, |(block, a, b, na, nb, cs)| {
@@ -318,7 +325,8 @@ pub fn mmd2_forward<T: Real + Send + Sync>(
 /// `dY = k [(diag(Kxyᵀ 1) Y − Kxyᵀ X) − (diag(Kyy 1) Y − Kyy Y)]`.
 ///
 /// With `Par::Rayon(n)` the rows of `dX` and `dY` are split into `n` blocks, each a
-/// single-threaded job; every row sum is taken in the same order whatever `n`.
+/// single-threaded job (deterministic for a given `n`); every row sum is taken in the same
+/// order whatever `n`.
 #[allow(clippy::too_many_arguments)]
 pub fn mmd2_backward<T: Real + Send + Sync>(
     x: &[T],
@@ -435,6 +443,46 @@ mod tests {
         }
         let want = total / (pooled.len() * pooled.len()) as f64;
         assert!((mean_bandwidth(&x, &y, rows) - want).abs() < 1e-12);
+    }
+
+    #[test]
+    fn blocks_compute_what_the_whole_batch_does() {
+        // one block per thread computes the same kernel and gradient, up to the rounding of
+        // products of other shapes (faer does not promise the same bits across shapes)
+        let mut rng = StdRng::seed_from_u64(4);
+        let (rows, dim) = (37, 5);
+        let x = random_vec(&mut rng, rows * dim);
+        let y = random_vec(&mut rng, rows * dim);
+        let h = mean_bandwidth(&x, &y, rows);
+        let run = |par: Par| {
+            let mut tape = MmdTape::new(rows);
+            let v = mmd2_forward(&x, &y, dim, h, &mut tape, par);
+            let (mut dx, mut dy) = (vec![0.0; x.len()], vec![0.0; y.len()]);
+            mmd2_backward(&x, &y, dim, &mut tape, 0.7, &mut dx, &mut dy, par);
+            (v, tape.kxx, tape.kyy, tape.kxy, dx, dy)
+        };
+        let one = run(Par::Seq);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .expect("pool");
+        let three = pool.install(|| run(Par::rayon(3)));
+        assert!((one.0 - three.0).abs() < 1e-12);
+        let close = |a: &[f64], b: &[f64]| {
+            a.iter()
+                .zip(b)
+                .all(|(x, y)| (x - y).abs() <= 1e-12 * x.abs().max(1e-3))
+        };
+        for (a, b) in [
+            (&one.1, &three.1),
+            (&one.2, &three.2),
+            (&one.3, &three.3),
+            (&one.4, &three.4),
+            (&one.5, &three.5),
+        ] {
+            assert!(close(a, b));
+        }
+        assert_eq!(run(Par::Seq).4, one.4, "deterministic");
     }
 
     #[test]

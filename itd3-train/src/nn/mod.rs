@@ -236,13 +236,39 @@ pub fn view_mut<T: Real>(x: &mut [T], rows: usize, cols: usize) -> MatMut<'_, T>
 
 #[cfg(test)]
 mod tests {
+    use super::{fast_exp_f32, with_simd, SimdKernel};
+
+    /// The exponentials of a range of arguments, as a [`SimdKernel`].
+    struct Exps<'a>(&'a mut [f32]);
+
+    impl SimdKernel for Exps<'_> {
+        type Output = ();
+
+        #[inline(always)]
+        fn run(self) {
+            for v in self.0.iter_mut() {
+                *v = fast_exp_f32(*v) * 0.5 + v.max(-1.0) / 3.0;
+            }
+        }
+    }
+
+    #[test]
+    fn wide_vector_loops_give_the_baseline_bits() {
+        let args: Vec<f32> = (0..4099).map(|i| -80.0 + i as f32 * 0.021).collect();
+        let (mut wide, mut base) = (args.clone(), args);
+        with_simd(Exps(&mut wide));
+        Exps(&mut base).run();
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&wide), bits(&base));
+    }
+
     #[test]
     fn fast_exp_is_accurate() {
         let mut worst = 0.0f64;
         let mut x = -87.0f32;
         while x <= 10.0 {
             let want = (x as f64).exp();
-            let got = super::fast_exp_f32(x) as f64;
+            let got = fast_exp_f32(x) as f64;
             worst = worst.max(((got - want) / want).abs());
             x += 0.013;
         }

@@ -23,8 +23,8 @@
 //! better than splitting them); each shard's gradients are normalised by the full batch size,
 //! so their sum, taken inside the Adam step, is the full-batch gradient. The only whole-batch
 //! steps are the reductions between shard phases: the normaliser `M` and ITD3's MMD, whose
-//! matrix products faer runs on all threads. Results are deterministic for a given seed and
-//! thread count, and one thread gives the whole-batch update exactly.
+//! kernel matrices are computed in one block per thread. Results are deterministic for a given
+//! seed and thread count, and one thread gives the whole-batch update exactly.
 
 use faer::Par;
 use rand::rngs::StdRng;

@@ -497,6 +497,18 @@ mod tests {
     }
 
     #[test]
+    fn a_td3_checkpoint_is_refused_by_name() {
+        let td3 = crate::rl::td3::Td3::new(5, 2, small().td3, 1, 1).snapshot();
+        let e = Itd3::new(5, 2, small(), 1, 1).restore(td3).unwrap_err();
+        assert!(e.contains("not an ITD3 checkpoint"), "{e}");
+        let mut agent = Itd3::new(5, 2, small(), 1, 1);
+        let mut state = agent.snapshot();
+        state.intrinsic_max = 3.5;
+        agent.restore(state).unwrap();
+        assert_eq!(agent.intrinsic_max, 3.5, "the normaliser is training state");
+    }
+
+    #[test]
     fn intrinsic_reward_is_normalised_and_its_max_persists() {
         let mut agent = Itd3::new(5, 2, small(), 1, 1);
         assert_eq!(agent.intrinsic_max, INTRINSIC_EPS);
