@@ -4,7 +4,7 @@
 //! - [`nn`]: hand-written layers on faer (forward and backward), losses, Adam;
 //! - [`rl`]: the learners (one actor-critic core for TD3 and ITD3), replay, the training loop,
 //!   evaluation and the run's random streams;
-//! - [`env`]: the environment interface, the built-in navigation world and the pendulum;
+//! - [`env`](mod@env): the environment interface, the built-in navigation world and the pendulum;
 //! - [`run`]: run configuration, run directories, checkpoints and weight-file export;
 //! - [`report`]: plots, episode pictures, failure analysis, comparisons and shipping;
 //! - [`hil`]: hardware-in-the-loop episodes against the flashed controller;
