@@ -67,11 +67,7 @@ fn bench_updates(c: &mut Criterion) {
         group.throughput(Throughput::Elements(update_flops(itd3, h, d) as u64));
         group.sample_size(if h == 256 && itd3 { 10 } else { 30 });
         for threads in [1, 2] {
-            // as the trainer runs: inside a pool of exactly `threads` workers
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .expect("pool");
+            let pool = pool(threads);
             let mut cfg = Itd3Config::default();
             cfg.td3.hidden = h;
             cfg.latent = d;
@@ -86,6 +82,26 @@ fn bench_updates(c: &mut Criterion) {
         }
         group.finish();
     }
+}
+
+/// A rayon pool of exactly `threads` workers, as the trainer runs.
+fn pool(threads: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("pool")
+}
+
+/// `out = a · b` on one thread.
+fn product(out: &mut Mat<f32>, a: &Mat<f32>, b: &Mat<f32>, par: Par) {
+    matmul(
+        out.as_mut(),
+        Accum::Replace,
+        a.as_ref(),
+        b.as_ref(),
+        1.0,
+        par,
+    );
 }
 
 /// faer's own product `(m, k) · (k, n)` at the updates' shapes: the whole batch (256 rows)
@@ -103,32 +119,15 @@ fn bench_faer(c: &mut Criterion) {
             } else {
                 Par::rayon(threads)
             };
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .expect("pool");
+            let pool = pool(threads);
             let id = BenchmarkId::new(format!("{m}x{k}x{n}"), format!("threads_{threads}"));
             group.bench_function(id, |bench| {
-                bench.iter(|| {
-                    pool.install(|| {
-                        matmul(
-                            out.as_mut(),
-                            Accum::Replace,
-                            a.as_ref(),
-                            b.as_ref(),
-                            1.0,
-                            par,
-                        )
-                    })
-                })
+                bench.iter(|| pool.install(|| product(&mut out, &a, &b, par)))
             });
         }
         // two single-threaded products side by side: what two shards get
         if m == 128 {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(2)
-                .build()
-                .expect("pool");
+            let pool = pool(2);
             let mut out2 = Mat::<f32>::zeros(m, n);
             group.throughput(Throughput::Elements((4 * m * k * n) as u64));
             let id = BenchmarkId::new(format!("{m}x{k}x{n}"), "two_side_by_side");
@@ -136,26 +135,8 @@ fn bench_faer(c: &mut Criterion) {
                 bench.iter(|| {
                     pool.install(|| {
                         rayon::join(
-                            || {
-                                matmul(
-                                    out.as_mut(),
-                                    Accum::Replace,
-                                    a.as_ref(),
-                                    b.as_ref(),
-                                    1.0,
-                                    Par::Seq,
-                                )
-                            },
-                            || {
-                                matmul(
-                                    out2.as_mut(),
-                                    Accum::Replace,
-                                    a.as_ref(),
-                                    b.as_ref(),
-                                    1.0,
-                                    Par::Seq,
-                                )
-                            },
+                            || product(&mut out, &a, &b, Par::Seq),
+                            || product(&mut out2, &a, &b, Par::Seq),
                         )
                     })
                 })

@@ -3,7 +3,7 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Par};
 
-use super::{view, view_mut, Real};
+use super::{view, view_mut, wide_sum, Real};
 
 /// Multiply-accumulates below which a matmul runs on one thread: splitting a small product
 /// across threads costs more in synchronisation than it saves (measured: 256×29×256 takes 45 µs
@@ -98,7 +98,7 @@ impl Linear {
             );
             // differentiates `+ b`: db[j] += Σ_b dy[b, j]
             for (dbj, col) in db.iter_mut().zip(dy.chunks_exact(rows)) {
-                *dbj += column_sum(col);
+                *dbj += wide_sum(col);
             }
         }
         if let Some(dx) = dx {
@@ -113,26 +113,6 @@ impl Linear {
             );
         }
     }
-}
-
-/// Sum of a column with eight independent accumulators, so the loop vectorises instead of
-/// waiting on one add chain (the order is fixed, so results stay deterministic).
-fn column_sum<T: Real>(col: &[T]) -> T {
-    let mut acc = [T::ZERO; 8];
-    let mut chunks = col.chunks_exact(8);
-    for c in &mut chunks {
-        for (a, &v) in acc.iter_mut().zip(c) {
-            *a += v;
-        }
-    }
-    let mut s = T::ZERO;
-    for &v in chunks.remainder() {
-        s += v;
-    }
-    for a in acc {
-        s += a;
-    }
-    s
 }
 
 #[cfg(test)]

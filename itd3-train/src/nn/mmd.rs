@@ -11,7 +11,7 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Par};
 
-use super::{view, view_mut, with_simd, Real, SimdKernel};
+use super::{view, view_mut, wide_sum, with_simd, Real, SimdKernel};
 
 /// Kernel matrices kept for the backward pass.
 #[derive(Clone, Debug)]
@@ -223,26 +223,6 @@ fn run_all<J: Send, R: Send>(jobs: Vec<J>, f: impl Fn(J) -> R + Sync + Send) -> 
     } else {
         jobs.into_iter().map(f).collect()
     }
-}
-
-/// Sum with eight independent accumulators (vectorises; fixed order, so deterministic).
-#[inline(always)]
-fn wide_sum<T: Real>(x: &[T]) -> T {
-    let mut acc = [T::ZERO; 8];
-    let mut chunks = x.chunks_exact(8);
-    for c in &mut chunks {
-        for (a, &v) in acc.iter_mut().zip(c) {
-            *a += v;
-        }
-    }
-    let mut s = T::ZERO;
-    for &v in chunks.remainder() {
-        s += v;
-    }
-    for a in acc {
-        s += a;
-    }
-    s
 }
 
 /// `MMD²(X, Y)` for `x, y: (B, d)` with bandwidth `h`; fills the tape for the backward pass.

@@ -151,6 +151,27 @@ impl Real for f64 {
     }
 }
 
+/// Sum with eight independent accumulators, so the loop vectorises instead of waiting on one
+/// add chain (the order is fixed, so results stay deterministic).
+#[inline(always)]
+pub(crate) fn wide_sum<T: Real>(x: &[T]) -> T {
+    let mut acc = [T::ZERO; 8];
+    let mut chunks = x.chunks_exact(8);
+    for c in &mut chunks {
+        for (a, &v) in acc.iter_mut().zip(c) {
+            *a += v;
+        }
+    }
+    let mut s = T::ZERO;
+    for &v in chunks.remainder() {
+        s += v;
+    }
+    for a in acc {
+        s += a;
+    }
+    s
+}
+
 /// An elementwise loop worth compiling for wide vector registers: [`with_simd`] runs it with
 /// the widest the CPU has. `run` must be `#[inline(always)]`, as must what it calls, so that
 /// it is compiled inside the dispatching function.
