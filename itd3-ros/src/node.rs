@@ -19,6 +19,11 @@ use ros2_client::{
 use crate::control::{Command, ControlConfig, Controller, Stop};
 use crate::msgs::{LaserScan, Odometry, PoseStamped, Twist};
 
+/// Zero velocities sent on shutdown, `SHUTDOWN_STOP_GAP` apart, before the node exits.
+const SHUTDOWN_STOPS: usize = 3;
+/// The gap between the shutdown's zero velocities (150 ms in all).
+const SHUTDOWN_STOP_GAP: Duration = Duration::from_millis(50);
+
 /// How often a stopped robot is sent zero velocity again (bases often stop by themselves when
 /// `/cmd_vel` goes quiet, but not all do).
 pub const STOP_REPEAT: Duration = Duration::from_millis(100);
@@ -298,7 +303,12 @@ pub fn run(
     let mut last_stop: Option<(String, Instant)> = None;
     loop {
         if shutdown.load(Ordering::Relaxed) {
-            topics.publish(Twist::default())?;
+            // Repeated for a moment: a write still in flight when the participant closes is
+            // lost, reliable or not, and the last command a robot gets must be the stop.
+            for _ in 0..SHUTDOWN_STOPS {
+                topics.publish(Twist::default())?;
+                std::thread::sleep(SHUTDOWN_STOP_GAP);
+            }
             log(&format!("{}: sent zero velocity", Stop::Shutdown));
             break;
         }
