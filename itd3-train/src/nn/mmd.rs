@@ -462,7 +462,9 @@ mod tests {
         ] {
             assert!(close(a, b));
         }
-        assert_eq!(run(Par::Seq).4, one.4, "deterministic");
+        let again = pool.install(|| run(Par::rayon(3)));
+        assert_eq!(again.4, three.4, "blocks on threads are deterministic");
+        assert_eq!(again.5, three.5, "blocks on threads are deterministic");
     }
 
     #[test]

@@ -207,9 +207,8 @@ struct Shard<T> {
     /// Target-policy noise for these rows, then the target action `a'`: `(b, m)`.
     noise: Vec<f32>,
     next_action: Vec<f32>,
-    /// Prediction error (ITD3), then the reward `R` with its bonus: `(b)`.
+    /// Prediction error (ITD3): `(b)`.
     err: Vec<f32>,
-    reward: Vec<f32>,
     /// `Q_t,i(s', a')`, the TD target `y`, `Q` of the critic being fitted, `∂L/∂Q`: `(b)`.
     target_q: [Vec<f32>; 2],
     y: Vec<f32>,
@@ -237,7 +236,6 @@ impl<T> Shard<T> {
             noise: vec![0.0; rows * m],
             next_action: vec![0.0; rows * m],
             err: col(),
-            reward: col(),
             target_q: [col(), col()],
             y: col(),
             q: col(),
@@ -535,7 +533,7 @@ impl<N: Networks> Agent for ActorCritic<N> {
         for_each_shard(shards, |s| {
             s.bonus_sum = 0.0;
             for i in 0..s.batch.rows {
-                s.reward[i] = match bonus {
+                let reward = match bonus {
                     Some((beta, denom)) => {
                         let b = beta * (s.err[i] / denom);
                         s.bonus_sum += b;
@@ -544,7 +542,7 @@ impl<N: Networks> Agent for ActorCritic<N> {
                     None => s.batch.rew[i],
                 };
                 let min_q = s.target_q[0][i].min(s.target_q[1][i]);
-                s.y[i] = s.reward[i] + cfg.gamma * (1.0 - s.batch.terminal[i]) * min_q;
+                s.y[i] = reward + cfg.gamma * (1.0 - s.batch.terminal[i]) * min_q;
             }
             for (i, critic) in critics.iter().enumerate() {
                 nets.critic_value(&critic.params, i, &s.batch, &mut s.tapes, &mut s.q);
