@@ -9,7 +9,7 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use crate::env::world::{GeneratorConfig, NavWorld, WorldConfig};
+use crate::env::world::{GeneratorConfig, NavWorld, ProgressMetric, WorldConfig};
 use crate::hil::{self, qemu::Qemu, Board, Input, Spread};
 use crate::report::compare::{replace_section, results_section, results_table, RunSummary};
 use crate::report::failures::{evaluate_failures, FailureReport};
@@ -184,6 +184,10 @@ struct TrainArgs {
     /// paper).
     #[arg(long, default_value_t = DEFAULT_GENERATED_SHARE)]
     generated_share: f32,
+    /// How the progress reward measures the goal distance during training: `geodesic` (the
+    /// shortest free path, ours) or `straight` (the straight line, the paper's reading).
+    #[arg(long, value_enum, default_value = "geodesic")]
+    progress_metric: ProgressMetric,
     /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
     /// an existing run directory is never overwritten.
     #[arg(long)]
@@ -284,6 +288,10 @@ struct CompareArgs {
     /// Share of training episodes in procedural rooms (0: the world's own room only).
     #[arg(long, default_value_t = DEFAULT_GENERATED_SHARE)]
     generated_share: f32,
+    /// How the progress reward measures the goal distance during training: `geodesic` (the
+    /// shortest free path, ours) or `straight` (the straight line, the paper's reading).
+    #[arg(long, value_enum, default_value = "geodesic")]
+    progress_metric: ProgressMetric,
     /// Name of the README section to write (default: WORLD-PRESET, with `-share<S>` for a
     /// non-default training mix).
     #[arg(long, requires = "readme")]
@@ -407,6 +415,7 @@ fn train(args: TrainArgs) -> Result<(RunDir, EvalReport), RunError> {
                     cfg.train.seed = args.seed;
                     cfg.train.eval_every = args.eval_every;
                     cfg.train.eval_episodes = args.eval_episodes;
+                    cfg.world.reward.progress_metric = args.progress_metric;
                     cfg.train_generator =
                         (args.generated_share != 0.0).then_some(GeneratorConfig {
                             share: args.generated_share,
@@ -862,6 +871,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         threads: args.threads,
         final_episodes: args.final_episodes,
         generated_share: args.generated_share,
+        progress_metric: args.progress_metric,
         out: Some(out.clone()),
         quiet: true,
         ..TrainArgs::default()
@@ -908,12 +918,15 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
 
 /// The README section of a comparison: `WORLD-PRESET`, with `-share<S>` when the training mix
 /// is not the default.
-fn section_label(world: &str, preset: &str, share: f32) -> String {
-    if share == DEFAULT_GENERATED_SHARE {
-        format!("{world}-{preset}")
-    } else {
-        format!("{world}-{preset}-share{share}")
+fn section_label(world: &str, preset: &str, share: f32, metric: ProgressMetric) -> String {
+    let mut label = format!("{world}-{preset}");
+    if share != DEFAULT_GENERATED_SHARE {
+        label += &format!("-share{share}");
     }
+    if metric == ProgressMetric::Straight {
+        label += "-straight";
+    }
+    label
 }
 
 fn compare(args: CompareArgs) -> Result<(), RunError> {
@@ -982,10 +995,14 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
     if let Some(readme) = &args.readme {
         // the plot goes next to the README, under docs/results/
         let base = readme.parent().unwrap_or(std::path::Path::new(""));
-        let label = args
-            .section
-            .clone()
-            .unwrap_or_else(|| section_label(&world.name, preset, args.generated_share));
+        let label = args.section.clone().unwrap_or_else(|| {
+            section_label(
+                &world.name,
+                preset,
+                args.generated_share,
+                args.progress_metric,
+            )
+        });
         let rel = format!("docs/results/{label}-success.png");
         let target = base.join(&rel);
         let io = |what: &'static str, p: &std::path::Path| {

@@ -102,16 +102,35 @@ impl Linear {
             }
         }
         if let Some(dx) = dx {
-            // differentiates `y = x Wᵀ`: dx (B, IN) += dy (B, OUT) · W (OUT, IN)
-            matmul(
-                view_mut(dx, rows, self.inp),
-                Accum::Add,
-                dy_m,
-                view(self.weight(p), self.inp, self.out).transpose(),
-                T::ONE,
-                par,
-            );
+            self.input_gradient(p, dy, dx, 0..self.inp, rows, par);
         }
+    }
+
+    /// Adds `∂L/∂x` for the input features `cols` only into those columns of `dx`: the part
+    /// of [`Self::backward`]'s input gradient a caller needs when the rest of the layer's
+    /// input is a constant (a concatenated latent that gets no gradient), at
+    /// `cols.len() / inp` of the cost.
+    // dy: (B, OUT), dx: (B, IN)
+    pub fn input_gradient<T: Real>(
+        &self,
+        p: &[T],
+        dy: &[T],
+        dx: &mut [T],
+        cols: std::ops::Range<usize>,
+        rows: usize,
+        par: Par,
+    ) {
+        // differentiates `y = x Wᵀ`: dx[:, cols] (B, len) += dy (B, OUT) · W[:, cols] (OUT, len)
+        let w = view(self.weight(p), self.inp, self.out);
+        let len = cols.len();
+        matmul(
+            view_mut(&mut dx[cols.start * rows..cols.end * rows], rows, len),
+            Accum::Add,
+            view(dy, rows, self.out),
+            w.subrows(cols.start, len).transpose(),
+            T::ONE,
+            par_for(par, rows, self.inp, self.out),
+        );
     }
 }
 
@@ -194,6 +213,32 @@ mod tests {
             g[..l.offset].iter().all(|&v| v == 0.5),
             "other layers untouched"
         );
+    }
+
+    /// The input gradient of a range of features is those columns of the whole one, and
+    /// leaves the other columns alone.
+    #[test]
+    fn input_gradient_of_some_features_is_those_columns_of_the_whole() {
+        let mut rng = StdRng::seed_from_u64(3);
+        let (rows, inp, out) = (11, 9, 5);
+        let mut layout = ParamLayout::new();
+        let l = layout.linear(inp, out);
+        let p = random_vec(&mut rng, layout.len());
+        let (x, dy) = (
+            random_vec(&mut rng, rows * inp),
+            random_vec(&mut rng, rows * out),
+        );
+        let mut whole = vec![0.0; rows * inp];
+        l.backward(&p, None, &x, &dy, Some(&mut whole), rows, Par::Seq);
+        let mut part = vec![7.0; rows * inp];
+        l.input_gradient(&p, &dy, &mut part, 2..6, rows, Par::Seq);
+        for (k, (a, b)) in part.iter().zip(&whole).enumerate() {
+            if (2 * rows..6 * rows).contains(&k) {
+                assert!((a - 7.0 - b).abs() < 1e-12, "feature {}", k / rows);
+            } else {
+                assert_eq!(*a, 7.0);
+            }
+        }
     }
 
     #[test]

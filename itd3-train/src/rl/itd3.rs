@@ -311,7 +311,8 @@ impl Networks for LatentNets {
 
     fn latent_gradient(&self, latent: &[f32], rows: &Batch, t: &mut LatentTapes, g: &mut [f32]) {
         let (enc, pred) = (&self.ep.encoder, &self.ep.predictor);
-        pred.backward(latent, Some(g), &mut t.pred, &t.dzhat, true, Par::Seq);
+        let d = self.cfg.latent;
+        pred.backward(latent, Some(g), &mut t.pred, &t.dzhat, 0..d, Par::Seq);
         let zd = t.dz.len();
         for (dz, &v) in t.dz.iter_mut().zip(&t.pred.dinput[..zd]) {
             *dz += v;
@@ -352,9 +353,15 @@ impl Networks for LatentNets {
         self.critic
             .backward(w.critics[0], None, tape, dq, true, Par::Seq);
         // ∂Q/∂a = through [s, a] + through z_sa = P(z_s, a); P's parameters get nothing
-        self.ep
-            .predictor
-            .backward(w.latent, None, &mut t.pred_pi, tape.dzsa(), true, Par::Seq);
+        let (d, m) = (self.cfg.latent, self.act_dim());
+        self.ep.predictor.backward(
+            w.latent,
+            None,
+            &mut t.pred_pi,
+            tape.dzsa(),
+            d..d + m,
+            Par::Seq,
+        );
         let (b, n, d) = (
             t.enc_s.z.len() / self.cfg.latent,
             self.obs_dim(),

@@ -207,14 +207,15 @@ impl Predictor {
     }
 
     /// For `dout = ∂L/∂ẑ`: adds parameter gradients into `g` (if given; W2's add to the
-    /// encoder's), and writes `∂L/∂[z ; a]` into `tape.dinput` if `want_input`.
+    /// encoder's), and writes `∂L/∂[z ; a]` into `tape.dinput` for the input features
+    /// `inputs` (`0..d`: z, `d..d + m`: a), zero elsewhere.
     pub fn backward<T: Real>(
         &self,
         p: &[T],
         mut g: Option<&mut [T]>,
         t: &mut PredictorTape<T>,
         dout: &[T],
-        want_input: bool,
+        inputs: std::ops::Range<usize>,
         par: Par,
     ) {
         let b = t.rows;
@@ -229,13 +230,12 @@ impl Predictor {
             .backward(p, g.as_deref_mut(), &t.g1, &t.dg2, Some(&mut t.dg1), b, par);
         relu_backward(&t.g1, &mut t.dg1);
         // differentiates W4
-        let dinput = if want_input {
-            t.dinput.fill(T::ZERO);
-            Some(t.dinput.as_mut_slice())
-        } else {
-            None
-        };
-        self.l4.backward(p, g, &t.input, &t.dg1, dinput, b, par);
+        self.l4.backward(p, g, &t.input, &t.dg1, None, b, par);
+        t.dinput.fill(T::ZERO);
+        if !inputs.is_empty() {
+            self.l4
+                .input_gradient(p, &t.dg1, &mut t.dinput, inputs, b, par);
+        }
     }
 }
 
@@ -368,10 +368,10 @@ impl LatentActor {
             .backward(p, Some(g), &t.x1, &t.dx2, Some(&mut t.dx1), b, par);
         relu_backward(&t.x1, &mut t.dx1);
         // differentiates A1; only the AvgL1Norm head of its input needs a gradient
-        t.dcat.fill(T::ZERO);
-        self.l1
-            .backward(p, Some(g), &t.cat, &t.dx1, Some(&mut t.dcat), b, par);
         let h = self.l0.out;
+        t.dcat.fill(T::ZERO);
+        self.l1.backward(p, Some(g), &t.cat, &t.dx1, None, b, par);
+        self.l1.input_gradient(p, &t.dx1, &mut t.dcat, 0..h, b, par);
         t.dhead.fill(T::ZERO);
         AvgL1Norm::backward(
             &t.cat[..b * h],
@@ -527,18 +527,18 @@ impl LatentCritic {
         self.l2
             .backward(p, g.as_deref_mut(), &t.x1, &t.dx2, Some(&mut t.dx1), b, par);
         relu_backward(&t.x1, &mut t.dx1);
-        // differentiates Q1: the head always needs its gradient (Q0 is trained through it)
-        t.dcat.fill(T::ZERO);
-        self.l1.backward(
-            p,
-            g.as_deref_mut(),
-            &t.cat,
-            &t.dx1,
-            Some(&mut t.dcat),
-            b,
-            par,
-        );
+        // differentiates Q1: the head always needs its gradient (Q0 is trained through it),
+        // z_sa only for the inputs' gradients, z_s never (the critics do not train E)
         let h = self.l0.out;
+        let d = (self.l1.inp - h) / 2;
+        t.dcat.fill(T::ZERO);
+        self.l1
+            .backward(p, g.as_deref_mut(), &t.cat, &t.dx1, None, b, par);
+        self.l1.input_gradient(p, &t.dx1, &mut t.dcat, 0..h, b, par);
+        if want_inputs {
+            let zsa = h + d..h + 2 * d;
+            self.l1.input_gradient(p, &t.dx1, &mut t.dcat, zsa, b, par);
+        }
         t.dhead.fill(T::ZERO);
         AvgL1Norm::backward(
             &t.cat[..b * h],

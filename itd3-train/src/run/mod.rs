@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 use itd3_core::{Encoding, ObsSpec, Preset};
 use serde::{Deserialize, Serialize};
 
-use crate::env::world::{GeneratorConfig, NavWorld, WorldConfig, WorldError};
+use crate::env::world::{GeneratorConfig, NavWorld, ProgressMetric, WorldConfig, WorldError};
 use crate::nn::Linear;
 use crate::rl::agent::{Agent, Policy, UpdateStats};
 use crate::rl::core::AgentState;
@@ -114,7 +114,7 @@ impl PresetName {
 
 impl RunConfig {
     /// A run of `algo` at `preset` widths with the defaults of docs/design.md §3–4.
-    pub fn new(algo: Algo, preset: PresetName, world: WorldConfig) -> Self {
+    pub fn new(algo: Algo, preset: PresetName, mut world: WorldConfig) -> Self {
         let p = preset.preset();
         let mut agent = Itd3Config::default();
         agent.td3.hidden = p.hidden();
@@ -123,6 +123,9 @@ impl RunConfig {
         agent.td3.saturation_penalty = 0.1;
         // our intrinsic normaliser (docs/design.md §4); 1.0 is the paper's literal reading
         agent.intrinsic_max_decay = crate::rl::itd3::DECAYING_MAX;
+        // every navigation policy trains on the free-path progress reward (docs/design.md §1);
+        // `straight` is the paper's reading
+        world.reward.progress_metric = ProgressMetric::Geodesic;
         match algo {
             Algo::Itd3NoIntrinsic => agent.beta = 0.0,
             Algo::Itd3NoMmd => agent.lambda = 0.0,

@@ -103,11 +103,26 @@ pub struct EpisodeConfig {
     pub min_goal_distance: f32,
 }
 
+/// How the progress reward measures the distance to the goal.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum ProgressMetric {
+    /// The straight line to the goal (the paper's reading). Behind a wall, progress then means
+    /// driving at the wall.
+    #[default]
+    Straight,
+    /// The shortest free path to the goal, around walls and obstacles, on the reachability
+    /// grid (ours, docs/design.md §1). A training signal only: the observation still gives the
+    /// straight-line distance and bearing, which is all a robot knows.
+    Geodesic,
+}
+
 /// Reward weights (docs/design.md §1). Per step, unless the episode ends:
 /// `progress · (d_prev − d) − proximity · max(0, proximity_distance − clearance)
 ///  − turn · |angular action| − step`,
-/// where `d` is the goal distance and `clearance` the LiDAR's nearest reading minus the robot
-/// radius. Reaching the goal gives `goal`, a collision gives `collision`, both terminal.
+/// where `d` is the goal distance measured by `progress_metric` and `clearance` the LiDAR's
+/// nearest reading minus the robot radius. Reaching the goal gives `goal`, a collision gives
+/// `collision`, both terminal.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RewardConfig {
@@ -125,6 +140,9 @@ pub struct RewardConfig {
     pub turn: f32,
     /// Cost of every step (encourages short paths).
     pub step: f32,
+    /// How `d` is measured; default `straight`.
+    #[serde(default)]
+    pub progress_metric: ProgressMetric,
 }
 
 /// A whole world: room, walls, obstacle rules, start and goal regions, robot, sensor, episode
@@ -283,6 +301,7 @@ impl Default for WorldConfig {
                 proximity_distance: 0.3,
                 turn: 0.05,
                 step: 0.1,
+                progress_metric: ProgressMetric::Straight,
             },
             generator: None,
         }

@@ -8,12 +8,12 @@ mod reach;
 mod shapes;
 
 pub use config::{
-    EpisodeConfig, ObstacleRule, Region, RewardConfig, RobotConfig, Room, SensorConfig,
-    WorldConfig, WorldError, DEFAULT_RAYS,
+    EpisodeConfig, ObstacleRule, ProgressMetric, Region, RewardConfig, RobotConfig, Room,
+    SensorConfig, WorldConfig, WorldError, DEFAULT_RAYS,
 };
 pub use generator::{GeneratorConfig, Layout};
 pub use lidar::Lidar;
-pub use reach::ReachGrid;
+pub use reach::{DistanceField, FreeCells, ReachGrid};
 pub use shapes::{Circle, Segment};
 
 use std::f32::consts::PI;
@@ -74,7 +74,10 @@ pub struct NavWorld {
     pose: Pose2,
     goal: Point2<f32>,
     prev_action: [f32; 2],
+    /// The goal distance the last progress reward measured to (`reward.progress_metric`).
     prev_distance: f32,
+    /// Free-path distances to this episode's goal, with `progress_metric = geodesic`.
+    field: Option<DistanceField>,
     steps: usize,
     /// Seed of the episode in progress: its layout, and (with `steps`) its sensor noise.
     episode_seed: u64,
@@ -111,6 +114,7 @@ impl NavWorld {
             goal: Point2::new(0.0, 0.0),
             prev_action: [0.0; 2],
             prev_distance: 0.0,
+            field: None,
             steps: 0,
             episode_seed: 0,
             rng: StdRng::seed_from_u64(0),
@@ -189,8 +193,33 @@ impl NavWorld {
         self.goal = goal;
         self.prev_action = [0.0; 2];
         self.steps = 0;
-        self.prev_distance = (goal - pose.position).norm();
+        self.measure_from_start();
         self.observe(obs);
+    }
+
+    /// Rebuilds the free-path distances to the goal (geodesic progress only) and measures the
+    /// start's distance.
+    fn measure_from_start(&mut self) {
+        self.field = (self.config.reward.progress_metric == ProgressMetric::Geodesic).then(|| {
+            let cells = FreeCells::new(
+                &self.layout.room,
+                &self.layout.walls,
+                &self.obstacles,
+                self.config.robot.radius + REACH_MARGIN,
+            );
+            DistanceField::new(&cells, self.goal)
+        });
+        self.prev_distance = self.progress_distance().unwrap_or(0.0);
+    }
+
+    /// The goal distance the progress reward uses, by `reward.progress_metric`; `None` where the
+    /// free-path distance is unknown (the robot's centre is in a gap the grid cannot pass).
+    pub fn progress_distance(&self) -> Option<f32> {
+        let p = self.pose.position;
+        match &self.field {
+            Some(field) => field.distance(p),
+            None => Some((self.goal - p).norm()),
+        }
     }
 
     /// Replaces this episode's random obstacles (tests, scripted scenes).
@@ -198,6 +227,7 @@ impl NavWorld {
         self.obstacles.clear();
         self.obstacles.extend_from_slice(&self.layout.fixed);
         self.obstacles.extend_from_slice(obstacles);
+        self.measure_from_start();
     }
 
     /// Distance along a world-frame unit ray to the nearest shape (∞ if none).
@@ -403,6 +433,7 @@ impl Env for NavWorld {
         self.reset(s.seed, obs);
         self.pose = Pose2::new(s.pose[0], s.pose[1], s.pose[2]);
         self.goal = Point2::new(s.goal[0], s.goal[1]);
+        self.measure_from_start();
         self.prev_action = s.prev_action;
         self.prev_distance = s.prev_distance;
         self.steps = s.steps;
@@ -430,6 +461,8 @@ impl NavWorld {
 
         let rw = self.config.reward;
         let distance = (self.goal - self.pose.position).norm();
+        // where the free-path distance is unknown, the step earns no progress
+        let progress_to = self.progress_distance().unwrap_or(self.prev_distance);
         let (reward, outcome) = if self.collides(self.pose.position) {
             (rw.collision, Outcome::Collision)
         } else if distance <= self.config.episode.goal_tolerance {
@@ -438,7 +471,7 @@ impl NavWorld {
             // the nearest valid return (a dropped one is NaN, which `min` skips)
             let nearest = self.ranges.iter().fold(f32::INFINITY, |m, r| m.min(*r));
             let clearance = nearest - robot.radius;
-            let r = rw.progress * (self.prev_distance - distance)
+            let r = rw.progress * (self.prev_distance - progress_to)
                 - rw.proximity * (rw.proximity_distance - clearance).max(0.0)
                 - rw.turn * a[1].abs()
                 - rw.step;
@@ -449,7 +482,7 @@ impl NavWorld {
             };
             (r, outcome)
         };
-        self.prev_distance = distance;
+        self.prev_distance = progress_to;
         Step {
             reward,
             terminated: matches!(outcome, Outcome::Goal | Outcome::Collision),

@@ -1,5 +1,6 @@
-//! Reachability: a flood fill over a grid of the room, so that no episode's goal is walled off
-//! from its start (docs/design.md §1).
+//! Reachability and path lengths over a grid of the room: a flood fill, so that no episode's
+//! goal is walled off from its start, and the free-space distance to the goal behind the
+//! geodesic progress reward (docs/design.md §1).
 
 use nalgebra::{Point2, Vector2};
 
@@ -29,7 +30,12 @@ impl ReachGrid {
         need: f32,
         from: Point2<f32>,
     ) -> Self {
-        let (nx, ny, free) = free_cells(room, walls, circles, need);
+        Self::from_cells(&FreeCells::new(room, walls, circles, need), from)
+    }
+
+    /// Floods from `from` over the free cells of `cells`.
+    pub fn from_cells(cells: &FreeCells, from: Point2<f32>) -> Self {
+        let (nx, ny, free) = (cells.nx, cells.ny, &cells.free);
         let mut reached = vec![false; nx * ny];
         let mut stack = Vec::new();
         if let Some(k) = index(nx, ny, from) {
@@ -67,41 +73,156 @@ impl ReachGrid {
     }
 }
 
-/// The grid's size and which cells' centres have more than `need` of clearance. Each shape
-/// blocks the cells of its bounding box, grown by `need`, that lie within `need` of it: far
-/// cheaper than every cell's distance to every shape.
-fn free_cells(
-    room: &Room,
-    walls: &[Segment],
-    circles: &[Circle],
-    need: f32,
-) -> (usize, usize, Vec<bool>) {
-    let nx = ((room.width / CELL).ceil() as usize).max(1);
-    let ny = ((room.height / CELL).ceil() as usize).max(1);
-    let mut free = vec![true; nx * ny];
-    let mut block = |lo: Point2<f32>, hi: Point2<f32>, dist: &dyn Fn(Point2<f32>) -> f32| {
-        let cell = |v: f32, n: usize| ((v / CELL - 0.5).floor().max(0.0) as usize).min(n);
-        let (i0, j0) = (cell(lo.x - need, nx), cell(lo.y - need, ny));
-        let (i1, j1) = (cell(hi.x + need + CELL, nx), cell(hi.y + need + CELL, ny));
-        for j in j0..j1.min(ny) {
-            for i in i0..i1.min(nx) {
-                let k = j * nx + i;
-                if free[k] && dist(centre(i, j)) <= need {
-                    free[k] = false;
+/// The grid's size and which cells' centres have more than `need` of clearance.
+#[derive(Clone, Debug)]
+pub struct FreeCells {
+    nx: usize,
+    ny: usize,
+    free: Vec<bool>,
+}
+
+impl FreeCells {
+    /// Each shape blocks the cells of its bounding box, grown by `need`, that lie within
+    /// `need` of it: far cheaper than every cell's distance to every shape.
+    pub fn new(room: &Room, walls: &[Segment], circles: &[Circle], need: f32) -> Self {
+        let nx = ((room.width / CELL).ceil() as usize).max(1);
+        let ny = ((room.height / CELL).ceil() as usize).max(1);
+        let mut free = vec![true; nx * ny];
+        let mut block = |lo: Point2<f32>, hi: Point2<f32>, dist: &dyn Fn(Point2<f32>) -> f32| {
+            let cell = |v: f32, n: usize| ((v / CELL - 0.5).floor().max(0.0) as usize).min(n);
+            let (i0, j0) = (cell(lo.x - need, nx), cell(lo.y - need, ny));
+            let (i1, j1) = (cell(hi.x + need + CELL, nx), cell(hi.y + need + CELL, ny));
+            for j in j0..j1.min(ny) {
+                for i in i0..i1.min(nx) {
+                    let k = j * nx + i;
+                    if free[k] && dist(centre(i, j)) <= need {
+                        free[k] = false;
+                    }
+                }
+            }
+        };
+        for w in walls {
+            let lo = Point2::new(w.from.x.min(w.to.x), w.from.y.min(w.to.y));
+            let hi = Point2::new(w.from.x.max(w.to.x), w.from.y.max(w.to.y));
+            block(lo, hi, &|p| w.distance_to(p));
+        }
+        for c in circles {
+            let r = Vector2::new(c.radius, c.radius);
+            block(c.center - r, c.center + r, &|p| c.distance_to(p));
+        }
+        Self { nx, ny, free }
+    }
+}
+
+/// The length of the shortest free path from every cell centre to one point (m): `+∞` for the
+/// cells that cannot reach it. Paths run through free cells ([`FreeCells`]).
+#[derive(Clone, Debug)]
+pub struct DistanceField {
+    nx: usize,
+    ny: usize,
+    dist: Vec<f32>,
+}
+
+impl DistanceField {
+    /// The fast marching method (Sethian's first-order upwind scheme for `|∇D| = 1`) from
+    /// `to` over `cells`: like Dijkstra's search, but each cell's distance solves the eikonal
+    /// equation from its two nearest neighbours, so straight paths in any direction come out
+    /// their true length within about a cell, where a 4- or 8-neighbour graph overstates
+    /// diagonal ones by up to 41 % or 8 %. The march starts from the free cells of the 3 × 3
+    /// block around `to`, each at its straight-line distance from `to`.
+    pub fn new(cells: &FreeCells, to: Point2<f32>) -> Self {
+        use std::cmp::Reverse;
+        use std::collections::BinaryHeap;
+        let (nx, ny) = (cells.nx, cells.ny);
+        let mut dist = vec![f32::INFINITY; nx * ny];
+        let mut done = vec![false; nx * ny];
+        // non-negative f32s order like their bit patterns
+        let mut heap = BinaryHeap::new();
+        for k in neighbourhood(nx, ny, to, 1) {
+            if cells.free[k] {
+                let d = (centre(k % nx, k / nx) - to).norm();
+                dist[k] = d;
+                heap.push(Reverse((d.to_bits(), k)));
+            }
+        }
+        while let Some(Reverse((bits, k))) = heap.pop() {
+            if done[k] || f32::from_bits(bits) > dist[k] {
+                continue;
+            }
+            done[k] = true;
+            let (i, j) = (k % nx, k / nx);
+            let sides = [
+                (i > 0).then(|| k - 1),
+                (i + 1 < nx).then(|| k + 1),
+                (j > 0).then(|| k - nx),
+                (j + 1 < ny).then(|| k + nx),
+            ];
+            for t in sides.into_iter().flatten() {
+                if !cells.free[t] || done[t] {
+                    continue;
+                }
+                let d = eikonal(&dist, nx, ny, t);
+                if d < dist[t] {
+                    dist[t] = d;
+                    heap.push(Reverse((d.to_bits(), t)));
                 }
             }
         }
+        Self { nx, ny, dist }
+    }
+
+    /// The free-space distance from `p` to the field's point: the least, over the cells of
+    /// the 5 × 5 block around `p` (7 × 7 if none of those reaches it), of the cell's distance
+    /// plus the straight line from `p` to its centre. Where the robot can be (0.2 m or more
+    /// from a wall), no such line crosses a wall: a free cell is 0.26 m or more from it, and
+    /// the block's cells are within 0.36 m of `p`. `None` where no nearby cell reaches the
+    /// point.
+    pub fn distance(&self, p: Point2<f32>) -> Option<f32> {
+        (2..=3).find_map(|reach| {
+            let best = neighbourhood(self.nx, self.ny, p, reach)
+                .filter(|&k| self.dist[k].is_finite())
+                .map(|k| self.dist[k] + (centre(k % self.nx, k / self.nx) - p).norm())
+                .fold(f32::INFINITY, f32::min);
+            best.is_finite().then_some(best)
+        })
+    }
+}
+
+/// The cells of the `(2 reach + 1)²` block centred on the cell holding `p` (clipped to the
+/// grid; empty if `p` is not a finite point).
+fn neighbourhood(
+    nx: usize,
+    ny: usize,
+    p: Point2<f32>,
+    reach: usize,
+) -> impl Iterator<Item = usize> {
+    let ok = p.x.is_finite() && p.y.is_finite();
+    let cell = |v: f32, n: usize| ((v / CELL).floor().max(0.0) as usize).min(n - 1);
+    let (ci, cj) = if ok {
+        (cell(p.x, nx), cell(p.y, ny))
+    } else {
+        (0, 0)
     };
-    for w in walls {
-        let lo = Point2::new(w.from.x.min(w.to.x), w.from.y.min(w.to.y));
-        let hi = Point2::new(w.from.x.max(w.to.x), w.from.y.max(w.to.y));
-        block(lo, hi, &|p| w.distance_to(p));
+    let (i0, i1) = (ci.saturating_sub(reach), (ci + reach).min(nx - 1));
+    let (j0, j1) = (cj.saturating_sub(reach), (cj + reach).min(ny - 1));
+    let rows = if ok { j0..j1 + 1 } else { 0..0 };
+    rows.flat_map(move |j| (i0..=i1).map(move |i| j * nx + i))
+}
+
+/// The upwind update of cell `k`: `D` with `(D − a)² + (D − b)² = CELL²` from the nearest
+/// neighbour along x (`a`) and along y (`b`), or `min(a, b) + CELL` when only one of them is
+/// near enough to matter.
+fn eikonal(dist: &[f32], nx: usize, ny: usize, k: usize) -> f32 {
+    let (i, j) = (k % nx, k / nx);
+    let at = |ok: bool, t: usize| if ok { dist[t] } else { f32::INFINITY };
+    let a = at(i > 0, k.wrapping_sub(1)).min(at(i + 1 < nx, k + 1));
+    let b = at(j > 0, k.wrapping_sub(nx)).min(at(j + 1 < ny, k + nx));
+    let (lo, hi) = (a.min(b), a.max(b));
+    if hi - lo >= CELL {
+        lo + CELL
+    } else {
+        0.5 * (lo + hi + (2.0 * CELL * CELL - (hi - lo) * (hi - lo)).sqrt())
     }
-    for c in circles {
-        let r = Vector2::new(c.radius, c.radius);
-        block(c.center - r, c.center + r, &|p| c.distance_to(p));
-    }
-    (nx, ny, free)
 }
 
 fn centre(i: usize, j: usize) -> Point2<f32> {
@@ -143,7 +264,7 @@ mod tests {
                 })
                 .collect();
             let need = 0.26;
-            let (nx, ny, free) = free_cells(&room, &walls, &circles, need);
+            let FreeCells { nx, ny, free } = FreeCells::new(&room, &walls, &circles, need);
             let clear = |p: Point2<f32>| {
                 let w = walls.iter().map(|s| s.distance_to(p));
                 let c = circles.iter().map(|c| c.distance_to(p));
@@ -185,5 +306,87 @@ mod tests {
         let g = ReachGrid::flood(&room, &walls, &[], 0.26, a);
         assert!(!g.reaches(b));
         assert!(g.reached_cells() > 0);
+    }
+
+    fn walled(width: f32, height: f32) -> (Room, Vec<Segment>) {
+        let room = Room { width, height };
+        let walls = vec![
+            Segment::new([0.0, 0.0], [width, 0.0]),
+            Segment::new([width, 0.0], [width, height]),
+            Segment::new([width, height], [0.0, height]),
+            Segment::new([0.0, height], [0.0, 0.0]),
+        ];
+        (room, walls)
+    }
+
+    /// In an open room the free-path distance is the straight line, within the grid's 2.7 %
+    /// and a cell.
+    #[test]
+    fn the_distance_in_an_open_room_is_the_straight_line() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(2);
+        let (room, walls) = walled(8.0, 6.0);
+        let goal = Point2::new(5.3, 2.2);
+        let cells = FreeCells::new(&room, &walls, &[], 0.26);
+        let field = DistanceField::new(&cells, goal);
+        for _ in 0..500 {
+            let p = Point2::new(rng.random_range(0.4..7.6), rng.random_range(0.4..5.6));
+            let (d, straight) = (field.distance(p).unwrap(), (p - goal).norm());
+            assert!(d >= straight - 1e-4, "{d} < {straight} at {p}");
+            assert!(d <= 1.027 * straight + 0.05, "{d} ≫ {straight} at {p}");
+        }
+    }
+
+    /// Behind a wall the distance goes through the doorway: at least the path around the
+    /// doorway's edge at the grid's clearance, and within 10 % and a cell of it (a
+    /// first-order march overstates the path around a corner by a few per cent).
+    #[test]
+    fn behind_a_wall_the_distance_goes_through_the_doorway() {
+        let (room, mut walls) = walled(6.0, 4.0);
+        // a wall at x = 3 up to y = 3, leaving a 1 m doorway at the top
+        walls.push(Segment::new([3.0, 0.0], [3.0, 3.0]));
+        let (p, goal) = (Point2::new(1.0, 0.5), Point2::new(5.0, 0.5));
+        let need = 0.26;
+        let field = DistanceField::new(&FreeCells::new(&room, &walls, &[], need), goal);
+        let d = field.distance(p).unwrap();
+        let edge = Point2::new(3.0, 3.0 + need);
+        let around = (edge - p).norm() + (goal - edge).norm();
+        assert!(
+            d >= around - 0.02 && d <= 1.1 * around + 0.1,
+            "{d} vs {around}"
+        );
+        // with the doorway closed, the goal's side is cut off
+        walls.push(Segment::new([3.0, 3.0], [3.0, 4.0]));
+        let field = DistanceField::new(&FreeCells::new(&room, &walls, &[], need), goal);
+        assert_eq!(field.distance(p), None);
+        assert!(field.distance(Point2::new(4.0, 2.0)).is_some());
+    }
+
+    /// Along a drive in 1 cm steps, past an obstacle, the distance changes by about the step
+    /// at most (it is a path length). Beside an obstacle the march's cells disagree by a few
+    /// centimetres (the cells next to blocked ones are updated from one side only), which
+    /// bounds how far the progress reward can jump: the reward is a difference of potentials,
+    /// so such a jump shifts one step's reward and not the sum over an episode.
+    #[test]
+    fn the_distance_changes_no_faster_than_the_robot_moves() {
+        let (room, mut walls) = walled(6.0, 4.0);
+        walls.push(Segment::new([3.0, 0.0], [3.0, 3.0]));
+        let circles = [Circle {
+            center: Point2::new(1.5, 2.0),
+            radius: 0.3,
+        }];
+        let goal = Point2::new(5.0, 0.5);
+        let field = DistanceField::new(&FreeCells::new(&room, &walls, &circles, 0.26), goal);
+        let step = 0.01;
+        let mut prev = None;
+        for k in 0..300 {
+            let p = Point2::new(0.5 + k as f32 * step * 0.8, 0.6 + k as f32 * step * 0.6);
+            let d = field.distance(p).unwrap();
+            if let Some(q) = prev {
+                let change: f32 = d - q;
+                assert!(change.abs() <= step + 0.05, "jump of {change} at {p}");
+            }
+            prev = Some(d);
+        }
     }
 }

@@ -457,3 +457,34 @@ fn a_share_of_generated_rooms_mixes_with_the_files_own() {
         "{own} of 200 episodes in the file's room"
     );
 }
+
+/// With a goal behind a wall, the straight-line progress reward pays most for driving at the
+/// wall; the geodesic one pays most for driving toward the doorway.
+#[test]
+fn geodesic_progress_pays_for_the_way_round_a_wall() {
+    let mut c = empty_room();
+    // a wall across the room at x = 5, with a doorway at its top (y from 8.5 to 10)
+    c.walls.push(Segment::new([5.0, 0.0], [5.0, 8.5]));
+    let (start, goal) = (Pose2::new(3.0, 3.0, 0.0), Point2::new(7.0, 3.0));
+    let drive = |metric: ProgressMetric, heading: f32| {
+        let mut c = c.clone();
+        c.reward.progress_metric = metric;
+        c.reward.proximity = 0.0;
+        let mut w = NavWorld::new(c).unwrap();
+        let mut obs = buf(&w);
+        let p = start.position;
+        w.set_scene(Pose2::new(p.x, p.y, heading), goal, &mut obs);
+        (0..5)
+            .map(|_| w.step(&[1.0, 0.0], &mut obs).reward)
+            .sum::<f32>()
+    };
+    let (at_wall, toward_door) = (0.0, FRAC_PI_2);
+    let straight = [at_wall, toward_door].map(|h| drive(ProgressMetric::Straight, h));
+    let geodesic = [at_wall, toward_door].map(|h| drive(ProgressMetric::Geodesic, h));
+    // 0.5 m of driving: 12.5 of progress at most, less 0.5 of step costs
+    assert!(straight[0] > 11.0 && straight[1] < 0.0, "{straight:?}");
+    assert!(
+        geodesic[1] > 11.0 && geodesic[1] > geodesic[0] + 5.0,
+        "{geodesic:?}"
+    );
+}

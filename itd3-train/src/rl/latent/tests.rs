@@ -88,7 +88,7 @@ fn encoder_grad(f: &Fixture, z_next: &[f64], h: f64, use_mmd: bool) -> (Vec<f64>
         );
     }
     let mut g = vec![0.0; p.len()];
-    pr.backward(p, Some(&mut g), &mut pt, &dzhat, true, Par::Seq);
+    pr.backward(p, Some(&mut g), &mut pt, &dzhat, 0..D, Par::Seq);
     let w2 = e.l2.offset..e.l2.offset + e.l2.params();
     let predictor_w2 = g[w2].to_vec();
     for (d, v) in dz.iter_mut().zip(&pt.dinput[..B * D]) {
@@ -213,7 +213,7 @@ fn actor_gradient_flows_through_the_critic_and_the_predictor() {
     critic.backward(&pc, None, &mut ct, &[-1.0 / B as f64; B], true, Par::Seq);
     let dzsa = ct.dzsa().to_vec();
     f.ep.predictor
-        .backward(&f.p, None, &mut pt, &dzsa, true, Par::Seq);
+        .backward(&f.p, None, &mut pt, &dzsa, D..D + M, Par::Seq);
     let mut da = ct.dsa[B * N..].to_vec();
     for (d, v) in da.iter_mut().zip(&pt.dinput[B * D..]) {
         *d += v;
