@@ -32,28 +32,43 @@ fn layer(inp: usize, out: usize) -> f64 {
     2.0 * (BATCH * inp * out) as f64
 }
 
-/// Matrix-product FLOP of one update, counting a backward pass as twice its forward pass
-/// (weights and inputs) or once (inputs only), and the delayed actor step at one update in two.
+/// Matrix-product FLOP of one update as the code performs it: every forward pass, every
+/// trained layer's weight gradient, and input gradients only for the features a gradient flows
+/// on to; the delayed actor step at one update in two.
 fn update_flops(itd3: bool, h: usize, d: usize) -> f64 {
-    let (n, m) = (OBS, ACT);
+    let (n, m, l) = (OBS, ACT, layer);
     if !itd3 {
-        let actor = layer(n, h) + layer(h, h) + layer(h, m);
-        let critic = layer(n + m, h) + layer(h, h) + layer(h, 1);
-        // actor: target, then (every other update) forward + backward
-        // critics: 2 target, 2 fits (forward + backward), Q₁ of the policy (forward + input grads)
-        return actor * (1.0 + 0.5 * 3.0) + critic * (2.0 + 2.0 * 3.0 + 0.5 * 2.0);
+        let actor = l(n, h) + l(h, h) + l(h, m);
+        let critic = l(n + m, h) + l(h, h) + l(h, 1);
+        // forward, weights, the inputs of every layer but the first
+        let fit = 2.0 * critic + l(h, h) + l(h, 1);
+        // the actor's forward, weights and inputs; Q₁'s forward and inputs (to [s, a])
+        let actor_step = 2.0 * actor + l(h, h) + l(h, m) + 2.0 * critic;
+        // target actor and critics, two fits, the delayed actor step
+        return actor + 2.0 * critic + 2.0 * fit + 0.5 * actor_step;
     }
-    let enc = layer(n, h) + layer(h, h) + layer(h, d);
-    let pred = layer(d + m, h) + layer(h, h) + layer(h, d);
-    let actor = layer(n, h) + layer(h + d, h) + layer(h, h) + layer(h, m);
-    let critic = layer(n + m, h) + layer(h + 2 * d, h) + layer(h, h) + layer(h, 1);
+    let enc = l(n, h) + l(h, h) + l(h, d);
+    let pred = l(d + m, h) + l(h, h) + l(h, d);
+    let actor = l(n, h) + l(h + d, h) + l(h, h) + l(h, m);
+    let critic = l(n + m, h) + l(h + 2 * d, h) + l(h, h) + l(h, 1);
+    // online E(s), E(s'), P(z_s, a); target E_t(s'), π_t, P_t, both Q_t
+    let forward = 3.0 * enc + 2.0 * pred + actor + 2.0 * critic;
+    // each fit: forward, weights, inputs of Q3, Q2 and Q1's head
+    let fit = 2.0 * critic + l(h, 1) + l(h, h) + l(h, h);
+    // the latent loss's gradient: P's weights and inputs to z, E's weights and inputs
+    let latent = pred + l(h, d) + l(h, h) + l(d, h) + enc + l(h, d) + l(h, h);
     // the MMD: three B×B×d Gram products forward, four backward
     let mmd = 7.0 * 2.0 * (BATCH * BATCH * d) as f64;
-    enc * (3.0 + 2.0)
-        + pred * (2.0 + 2.0 + 0.5 * 2.0)
-        + actor * (1.0 + 0.5 * 3.0)
-        + critic * (2.0 + 2.0 * 3.0 + 0.5 * 2.0)
-        + mmd
+    // π, P(z_s, π), Q₁ forward; Q₁'s inputs (Q1's head and z_sa, [s, a]); P's inputs to the
+    // action; the actor's weights and inputs
+    let actor_step = actor
+        + pred
+        + critic
+        + (l(h, 1) + l(h, h) + l(h + d, h) + l(n + m, h))
+        + (l(h, d) + l(h, h) + l(m, h))
+        + actor
+        + (l(h, m) + l(h, h) + l(h, h));
+    forward + 2.0 * fit + latent + mmd + 0.5 * actor_step
 }
 
 fn bench_updates(c: &mut Criterion) {

@@ -1,10 +1,11 @@
 //! Throughput of one `step` of the built-in worlds (ray casts, collision, reward, observation
 //! through `bin_scan`), with the default 360-ray LiDAR and with one ray per bin (24), and of
-//! the LiDAR cast alone, culled against brute force.
+//! the LiDAR cast alone, culled against brute force, and of an episode's reset with the
+//! straight-line and the geodesic progress reward (the latter marches a distance field).
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use itd3_core::Pose2;
-use itd3_train::env::world::{Lidar, NavWorld, WorldConfig};
+use itd3_train::env::world::{Lidar, NavWorld, ProgressMetric, WorldConfig};
 use itd3_train::env::Env;
 use std::hint::black_box;
 
@@ -38,6 +39,34 @@ fn bench_step(c: &mut Criterion) {
     sparse.sensor.rays = sparse.sensor.beams;
     bench_world(c, "step_default_24_rays", sparse);
     bench_world(c, "step_generated_360_rays", WorldConfig::generated());
+    let mut geodesic = WorldConfig::generated();
+    geodesic.reward.progress_metric = ProgressMetric::Geodesic;
+    bench_world(c, "step_generated_geodesic", geodesic);
+}
+
+/// One episode reset (layout, reachability, start and goal; the distance field with the
+/// geodesic reward) on the default world and in generated rooms.
+fn bench_reset(c: &mut Criterion) {
+    let mut group = c.benchmark_group("reset");
+    for (name, config) in [
+        ("default", WorldConfig::default()),
+        ("generated", WorldConfig::generated()),
+    ] {
+        for metric in [ProgressMetric::Straight, ProgressMetric::Geodesic] {
+            let mut config = config.clone();
+            config.reward.progress_metric = metric;
+            let mut world = NavWorld::new(config).expect("a built-in world is valid");
+            let mut obs = vec![0.0; world.obs_dim()];
+            let mut seed = 0;
+            group.bench_function(format!("{name}_{metric:?}").to_lowercase(), |b| {
+                b.iter(|| {
+                    seed += 1;
+                    world.reset(black_box(seed), &mut obs)
+                })
+            });
+        }
+    }
+    group.finish();
 }
 
 fn bench_cast(c: &mut Criterion) {
@@ -58,5 +87,5 @@ fn bench_cast(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_step, bench_cast);
+criterion_group!(benches, bench_step, bench_cast, bench_reset);
 criterion_main!(benches);
