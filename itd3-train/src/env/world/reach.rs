@@ -45,14 +45,7 @@ impl ReachGrid {
             }
         }
         while let Some(k) = stack.pop() {
-            let (i, j) = (k % nx, k / nx);
-            let neighbours = [
-                (i > 0).then(|| k - 1),
-                (i + 1 < nx).then(|| k + 1),
-                (j > 0).then(|| k - nx),
-                (j + 1 < ny).then(|| k + nx),
-            ];
-            for n in neighbours.into_iter().flatten() {
+            for n in sides(nx, ny, k).into_iter().flatten() {
                 if free[n] && !reached[n] {
                     reached[n] = true;
                     stack.push(n);
@@ -150,14 +143,7 @@ impl DistanceField {
                 continue;
             }
             done[k] = true;
-            let (i, j) = (k % nx, k / nx);
-            let sides = [
-                (i > 0).then(|| k - 1),
-                (i + 1 < nx).then(|| k + 1),
-                (j > 0).then(|| k - nx),
-                (j + 1 < ny).then(|| k + nx),
-            ];
-            for t in sides.into_iter().flatten() {
+            for t in sides(nx, ny, k).into_iter().flatten() {
                 if !cells.free[t] || done[t] {
                     continue;
                 }
@@ -223,6 +209,17 @@ fn eikonal(dist: &[f32], nx: usize, ny: usize, k: usize) -> f32 {
     } else {
         0.5 * (lo + hi + (2.0 * CELL * CELL - (hi - lo) * (hi - lo)).sqrt())
     }
+}
+
+/// The cells beside cell `k` (left, right, below, above) that lie in the grid.
+fn sides(nx: usize, ny: usize, k: usize) -> [Option<usize>; 4] {
+    let (i, j) = (k % nx, k / nx);
+    [
+        (i > 0).then(|| k - 1),
+        (i + 1 < nx).then(|| k + 1),
+        (j > 0).then(|| k - nx),
+        (j + 1 < ny).then(|| k + nx),
+    ]
 }
 
 fn centre(i: usize, j: usize) -> Point2<f32> {
