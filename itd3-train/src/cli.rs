@@ -24,6 +24,7 @@ use crate::run::{
     create_run_dir, evaluate_file, export_both, obs_dim, read_checkpoint, read_config,
     write_checkpoint, write_config, write_metrics, Algo, AnyAgent, BestPolicy, Checkpoint,
     PresetName, RunConfig, RunDir, RunError, RuntimePolicy, DEFAULT_GENERATED_SHARE,
+    DEFAULT_PROGRESS_METRIC,
 };
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -186,7 +187,7 @@ struct TrainArgs {
     generated_share: f32,
     /// How the progress reward measures the goal distance during training: `geodesic` (the
     /// shortest free path, ours) or `straight` (the straight line, the paper's reading).
-    #[arg(long, value_enum, default_value = "geodesic")]
+    #[arg(long, value_enum, default_value_t = DEFAULT_PROGRESS_METRIC)]
     progress_metric: ProgressMetric,
     /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
     /// an existing run directory is never overwritten.
@@ -290,7 +291,7 @@ struct CompareArgs {
     generated_share: f32,
     /// How the progress reward measures the goal distance during training: `geodesic` (the
     /// shortest free path, ours) or `straight` (the straight line, the paper's reading).
-    #[arg(long, value_enum, default_value = "geodesic")]
+    #[arg(long, value_enum, default_value_t = DEFAULT_PROGRESS_METRIC)]
     progress_metric: ProgressMetric,
     /// Name of the README section to write (default: WORLD-PRESET, with `-share<S>` for a
     /// non-default training mix).
@@ -917,14 +918,14 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
 }
 
 /// The README section of a comparison: `WORLD-PRESET`, with `-share<S>` when the training mix
-/// is not the default.
+/// is not the default and `-<metric>` when the progress metric is not.
 fn section_label(world: &str, preset: &str, share: f32, metric: ProgressMetric) -> String {
     let mut label = format!("{world}-{preset}");
     if share != DEFAULT_GENERATED_SHARE {
         label += &format!("-share{share}");
     }
-    if metric == ProgressMetric::Straight {
-        label += "-straight";
+    if metric != DEFAULT_PROGRESS_METRIC {
+        label += &format!("-{metric:?}").to_lowercase();
     }
     label
 }

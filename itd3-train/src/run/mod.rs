@@ -36,6 +36,10 @@ use crate::run::export::{weight_file, Exportable};
 /// (docs/design.md §1).
 pub const DEFAULT_GENERATED_SHARE: f32 = 0.5;
 
+/// How a run's progress reward measures the goal distance unless it says otherwise: along the
+/// free path (docs/design.md §1); `straight` is the paper's reading.
+pub const DEFAULT_PROGRESS_METRIC: ProgressMetric = ProgressMetric::Geodesic;
+
 /// Which algorithm (and ablation) a run trains.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -123,9 +127,7 @@ impl RunConfig {
         agent.td3.saturation_penalty = 0.1;
         // our intrinsic normaliser (docs/design.md §4); 1.0 is the paper's literal reading
         agent.intrinsic_max_decay = crate::rl::itd3::DECAYING_MAX;
-        // every navigation policy trains on the free-path progress reward (docs/design.md §1);
-        // `straight` is the paper's reading
-        world.reward.progress_metric = ProgressMetric::Geodesic;
+        world.reward.progress_metric = DEFAULT_PROGRESS_METRIC;
         match algo {
             Algo::Itd3NoIntrinsic => agent.beta = 0.0,
             Algo::Itd3NoMmd => agent.lambda = 0.0,

@@ -191,22 +191,35 @@ impl NavWorld {
     pub fn set_scene(&mut self, pose: Pose2, goal: Point2<f32>, obs: &mut [f32]) {
         self.pose = pose;
         self.goal = goal;
+        self.begin_episode(None, obs);
+    }
+
+    /// Clears the step count and the previous action, measures the start's goal distance and
+    /// observes. `cells` are this layout's free cells if the caller has them (a reset's
+    /// reachability check), so they are not rasterised twice.
+    fn begin_episode(&mut self, cells: Option<FreeCells>, obs: &mut [f32]) {
         self.prev_action = [0.0; 2];
         self.steps = 0;
-        self.measure_from_start();
+        self.measure_from_start(cells);
         self.observe(obs);
     }
 
-    /// Rebuilds the free-path distances to the goal (geodesic progress only) and measures the
-    /// start's distance.
-    fn measure_from_start(&mut self) {
+    /// The free cells of this episode's room and obstacles, at the reachability grid's
+    /// clearance.
+    fn free_cells(&self) -> FreeCells {
+        FreeCells::new(
+            &self.layout.room,
+            &self.layout.walls,
+            &self.obstacles,
+            self.config.robot.radius + REACH_MARGIN,
+        )
+    }
+
+    /// Rebuilds the free-path distances to the goal (geodesic progress only; from `cells`
+    /// when given, else from the layout) and measures the start's distance.
+    fn measure_from_start(&mut self, cells: Option<FreeCells>) {
         self.field = (self.config.reward.progress_metric == ProgressMetric::Geodesic).then(|| {
-            let cells = FreeCells::new(
-                &self.layout.room,
-                &self.layout.walls,
-                &self.obstacles,
-                self.config.robot.radius + REACH_MARGIN,
-            );
+            let cells = cells.unwrap_or_else(|| self.free_cells());
             DistanceField::new(&cells, self.goal)
         });
         self.prev_distance = self.progress_distance().unwrap_or(0.0);
@@ -227,7 +240,7 @@ impl NavWorld {
         self.obstacles.clear();
         self.obstacles.extend_from_slice(&self.layout.fixed);
         self.obstacles.extend_from_slice(obstacles);
-        self.measure_from_start();
+        self.measure_from_start(None);
     }
 
     /// Distance along a world-frame unit ray to the nearest shape (∞ if none).
@@ -317,11 +330,12 @@ impl NavWorld {
         None
     }
 
-    /// Draws obstacles, start and goal; false if this attempt found no valid layout. The goal
+    /// Draws obstacles, start and goal; on success returns the layout's free cells (which the
+    /// reachability check rasterised), `None` if this attempt found no valid layout. The goal
     /// must be reachable from the start ([`ReachGrid`]). A `relaxed` attempt places no random
     /// obstacles and drops the extra clearances and the minimum goal distance, down to what
     /// [`WorldConfig::validate`] guarantees exists.
-    fn try_layout(&mut self, relaxed: bool) -> bool {
+    fn try_layout(&mut self, relaxed: bool) -> Option<FreeCells> {
         let rule = self.layout.obstacles;
         self.obstacles.clear();
         self.obstacles.extend_from_slice(&self.layout.fixed);
@@ -364,25 +378,16 @@ impl NavWorld {
                 self.config.episode.min_goal_distance,
             )
         };
-        let Some(start) = self.draw_free(&start_region, body + start_gap, |_| true) else {
-            return false;
-        };
-        let grid = ReachGrid::flood(
-            &self.layout.room,
-            &self.layout.walls,
-            &self.obstacles,
-            body + REACH_MARGIN,
-            start,
-        );
-        let Some(goal) = self.draw_free(&goal_region, body + goal_gap, |p| {
+        let start = self.draw_free(&start_region, body + start_gap, |_| true)?;
+        let cells = self.free_cells();
+        let grid = ReachGrid::from_cells(&cells, start);
+        let goal = self.draw_free(&goal_region, body + goal_gap, |p| {
             (p - start).norm() >= min_goal && grid.reaches(p)
-        }) else {
-            return false;
-        };
+        })?;
         let heading = self.rng.random_range(-PI..PI);
         self.pose = Pose2::new(start.x, start.y, heading);
         self.goal = goal;
-        true
+        Some(cells)
     }
 }
 
@@ -407,11 +412,10 @@ impl Env for NavWorld {
         // A validated world always has free space, so the relaxed attempts succeed unless the
         // free space is a sliver the sampler keeps missing; then the previous episode's start
         // and goal are kept (try_layout only sets them on success).
-        let placed = (0..LAYOUT_TRIES).any(|_| self.try_layout(false))
-            || (0..LAYOUT_TRIES).any(|_| self.try_layout(true));
-        let _ = placed;
-        let (pose, goal) = (self.pose, self.goal);
-        self.set_scene(pose, goal, obs);
+        let cells = (0..LAYOUT_TRIES)
+            .find_map(|_| self.try_layout(false))
+            .or_else(|| (0..LAYOUT_TRIES).find_map(|_| self.try_layout(true)));
+        self.begin_episode(cells, obs);
     }
 
     fn save_episode(&self) -> Vec<u8> {
@@ -432,8 +436,12 @@ impl Env for NavWorld {
             postcard::from_bytes(bytes).map_err(|e| format!("saved episode: {e}"))?;
         self.reset(s.seed, obs);
         self.pose = Pose2::new(s.pose[0], s.pose[1], s.pose[2]);
-        self.goal = Point2::new(s.goal[0], s.goal[1]);
-        self.measure_from_start();
+        let goal = Point2::new(s.goal[0], s.goal[1]);
+        if goal != self.goal {
+            // the seed's layout gives the saved goal; this only guards against it not doing so
+            self.goal = goal;
+            self.measure_from_start(None);
+        }
         self.prev_action = s.prev_action;
         self.prev_distance = s.prev_distance;
         self.steps = s.steps;

@@ -120,8 +120,8 @@ impl DistanceField {
     /// The fast marching method (Sethian's first-order upwind scheme for `|∇D| = 1`) from
     /// `to` over `cells`: like Dijkstra's search, but each cell's distance solves the eikonal
     /// equation from its two nearest neighbours, so straight paths in any direction come out
-    /// their true length within about a cell, where a 4- or 8-neighbour graph overstates
-    /// diagonal ones by up to 41 % or 8 %. The march starts from the free cells of the 3 × 3
+    /// within 2.7 % and half a cell of their true length (the open-room test), where a 4- or
+    /// 8-neighbour graph overstates diagonal ones by up to 41 % or 8 %. The march starts from the free cells of the 3 × 3
     /// block around `to`, each at its straight-line distance from `to`.
     pub fn new(cells: &FreeCells, to: Point2<f32>) -> Self {
         use std::cmp::Reverse;
@@ -138,8 +138,9 @@ impl DistanceField {
                 heap.push(Reverse((d.to_bits(), k)));
             }
         }
-        while let Some(Reverse((bits, k))) = heap.pop() {
-            if done[k] || f32::from_bits(bits) > dist[k] {
+        // a cell's smallest entry pops first; later, stale entries find it done
+        while let Some(Reverse((_, k))) = heap.pop() {
+            if done[k] {
                 continue;
             }
             done[k] = true;
@@ -161,8 +162,9 @@ impl DistanceField {
     /// the 5 × 5 block around `p` (7 × 7 if none of those reaches it), of the cell's distance
     /// plus the straight line from `p` to its centre. Where the robot can be (0.2 m or more
     /// from a wall), no such line crosses a wall: a free cell is 0.26 m or more from it, and
-    /// the block's cells are within 0.36 m of `p`. `None` where no nearby cell reaches the
-    /// point.
+    /// the block's cells are within 0.36 m of `p` (the 7 × 7 fallback's reach 0.5 m, and
+    /// only serves where the 5 × 5 block has no reaching cell). `None` where no nearby cell
+    /// reaches the point.
     pub fn distance(&self, p: Point2<f32>) -> Option<f32> {
         (2..=3).find_map(|reach| {
             let best = neighbourhood(self.nx, self.ny, p, reach)
@@ -199,10 +201,9 @@ fn neighbourhood(
 /// neighbour along x (`a`) and along y (`b`), or `min(a, b) + CELL` when only one of them is
 /// near enough to matter.
 fn eikonal(dist: &[f32], nx: usize, ny: usize, k: usize) -> f32 {
-    let (i, j) = (k % nx, k / nx);
-    let at = |ok: bool, t: usize| if ok { dist[t] } else { f32::INFINITY };
-    let a = at(i > 0, k.wrapping_sub(1)).min(at(i + 1 < nx, k + 1));
-    let b = at(j > 0, k.wrapping_sub(nx)).min(at(j + 1 < ny, k + nx));
+    let [left, right, below, above] = sides(nx, ny, k);
+    let at = |t: Option<usize>| t.map_or(f32::INFINITY, |t| dist[t]);
+    let (a, b) = (at(left).min(at(right)), at(below).min(at(above)));
     let (lo, hi) = (a.min(b), a.max(b));
     if hi - lo >= CELL {
         lo + CELL
