@@ -362,11 +362,7 @@ impl Networks for LatentNets {
             d..d + m,
             Par::Seq,
         );
-        let (b, n, d) = (
-            t.enc_s.z.len() / self.cfg.latent,
-            self.obs_dim(),
-            self.cfg.latent,
-        );
+        let (b, n) = (t.enc_s.z.len() / d, self.obs_dim());
         for (j, da) in t.da.chunks_exact_mut(b).enumerate() {
             let via_sa = &tape.dsa[(n + j) * b..(n + j + 1) * b];
             let via_p = &t.pred_pi.dinput[(d + j) * b..(d + j + 1) * b];

@@ -232,10 +232,8 @@ impl Predictor {
         // differentiates W4
         self.l4.backward(p, g, &t.input, &t.dg1, None, b, par);
         t.dinput.fill(T::ZERO);
-        if !inputs.is_empty() {
-            self.l4
-                .input_gradient(p, &t.dg1, &mut t.dinput, inputs, b, par);
-        }
+        self.l4
+            .input_gradient(p, &t.dg1, &mut t.dinput, inputs, b, par);
     }
 }
 
