@@ -24,7 +24,7 @@ use crate::run::{
     create_run_dir, evaluate_file, export_both, obs_dim, read_checkpoint, read_config,
     write_checkpoint, write_config, write_metrics, Algo, AnyAgent, BestPolicy, Checkpoint,
     PresetName, RunConfig, RunDir, RunError, RuntimePolicy, DEFAULT_GENERATED_SHARE,
-    DEFAULT_PROGRESS_METRIC,
+    DEFAULT_PROGRESS_METRIC, DEFAULT_VALUE_CLIP_EVERY,
 };
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -189,6 +189,11 @@ struct TrainArgs {
     /// shortest free path, ours) or `straight` (the straight line, the paper's reading).
     #[arg(long, value_enum, default_value_t = DEFAULT_PROGRESS_METRIC)]
     progress_metric: ProgressMetric,
+    /// Updates between refreshes of the range the TD target's bootstrapped value is clipped
+    /// to (TD7's value clipping, ours: it keeps a critic from feeding its own extrapolation
+    /// back into its targets); 0: no clipping, as in the paper.
+    #[arg(long, default_value_t = DEFAULT_VALUE_CLIP_EVERY)]
+    value_clip_every: usize,
     /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
     /// an existing run directory is never overwritten.
     #[arg(long)]
@@ -293,6 +298,11 @@ struct CompareArgs {
     /// shortest free path, ours) or `straight` (the straight line, the paper's reading).
     #[arg(long, value_enum, default_value_t = DEFAULT_PROGRESS_METRIC)]
     progress_metric: ProgressMetric,
+    /// Updates between refreshes of the range the TD target's bootstrapped value is clipped
+    /// to (TD7's value clipping, ours: it keeps a critic from feeding its own extrapolation
+    /// back into its targets); 0: no clipping, as in the paper.
+    #[arg(long, default_value_t = DEFAULT_VALUE_CLIP_EVERY)]
+    value_clip_every: usize,
     /// Name of the README section to write (default: WORLD-PRESET, with `-share<S>` for a
     /// non-default training mix).
     #[arg(long, requires = "readme")]
@@ -417,6 +427,7 @@ fn train(args: TrainArgs) -> Result<(RunDir, EvalReport), RunError> {
                     cfg.train.eval_every = args.eval_every;
                     cfg.train.eval_episodes = args.eval_episodes;
                     cfg.world.reward.progress_metric = args.progress_metric;
+                    cfg.agent.td3.value_clip_every = args.value_clip_every;
                     cfg.train_generator =
                         (args.generated_share != 0.0).then_some(GeneratorConfig {
                             share: args.generated_share,
@@ -873,6 +884,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         final_episodes: args.final_episodes,
         generated_share: args.generated_share,
         progress_metric: args.progress_metric,
+        value_clip_every: args.value_clip_every,
         out: Some(out.clone()),
         quiet: true,
         ..TrainArgs::default()
@@ -918,14 +930,24 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
 }
 
 /// The README section of a comparison: `WORLD-PRESET`, with `-share<S>` when the training mix
-/// is not the default and `-<metric>` when the progress metric is not.
-fn section_label(world: &str, preset: &str, share: f32, metric: ProgressMetric) -> String {
+/// is not the default, `-<metric>` when the progress metric is not and `-clip<N>` when the
+/// value clipping's period is not.
+fn section_label(
+    world: &str,
+    preset: &str,
+    share: f32,
+    metric: ProgressMetric,
+    clip_every: usize,
+) -> String {
     let mut label = format!("{world}-{preset}");
     if share != DEFAULT_GENERATED_SHARE {
         label += &format!("-share{share}");
     }
     if metric != DEFAULT_PROGRESS_METRIC {
         label += &format!("-{metric:?}").to_lowercase();
+    }
+    if clip_every != DEFAULT_VALUE_CLIP_EVERY {
+        label += &format!("-clip{clip_every}");
     }
     label
 }
@@ -1002,6 +1024,7 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
                 preset,
                 args.generated_share,
                 args.progress_metric,
+                args.value_clip_every,
             )
         });
         let rel = format!("docs/results/{label}-success.png");

@@ -8,7 +8,8 @@
 //!    prediction error `e`;
 //! 2. target action `a' = clip(π_t(s') + clip(ε, −c, c), −1, 1)`, `ε ~ N(0, σ)`;
 //! 3. (ITD3) the intrinsic reward `β e / (M + 1e-8)` with `M ← max(ρ M, max e)`, added to `r`;
-//! 4. TD target `y = R + γ (1 − terminal) min_i Q_t,i(s', a')`;
+//! 4. TD target `y = R + γ (1 − terminal) min_i Q_t,i(s', a')`, the bootstrapped value
+//!    clipped to the range of targets seen so far when `value_clip_every > 0` ([`ValueRange`]);
 //! 5. (ITD3) the latent loss over the whole batch (the MMD term couples every row);
 //! 6. critic regression on `mean (Q_i(s, a) − y)²`, one Adam step per critic;
 //!    (ITD3) the latent loss's gradient, taken in the same pass;
@@ -94,6 +95,48 @@ pub struct AgentState {
     pub updates: u64,
     /// ITD3's normaliser `M` of the predictor error (0 for TD3).
     pub intrinsic_max: f32,
+    /// The value clipping's range and extremes seen.
+    pub value_range: ValueRange,
+}
+
+/// Value clipping, from TD7 (Fujimoto et al. 2023; docs/design.md §4): the bootstrapped value
+/// `min_i Q_t,i(s', a')` of the TD target is clipped to `[lo, hi]`, the extremes of every TD
+/// target computed up to the last refresh (every `value_clip_every` updates). A critic that
+/// starts to extrapolate beyond any return the data has shown then cannot feed its error back
+/// into its own targets: the bound grows only as fast as the rewards allow
+/// (`hi ← max(hi, r + γ hi)` per refresh), not geometrically.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ValueRange {
+    /// Lower end of the range in force.
+    pub lo: f32,
+    /// Upper end of the range in force.
+    pub hi: f32,
+    /// Least TD target seen so far.
+    pub seen_lo: f32,
+    /// Greatest TD target seen so far.
+    pub seen_hi: f32,
+}
+
+impl ValueRange {
+    /// Before the first refresh the range is `[0, 0]`, as in TD7.
+    pub const START: ValueRange = ValueRange {
+        lo: 0.0,
+        hi: 0.0,
+        seen_lo: f32::INFINITY,
+        seen_hi: f32::NEG_INFINITY,
+    };
+
+    /// `q` clipped to the range in force (NaN stays NaN; never panics).
+    fn clip(&self, q: f32) -> f32 {
+        q.max(self.lo).min(self.hi)
+    }
+
+    /// Takes the extremes seen as the range in force (if any target has been seen).
+    fn refresh(&mut self) {
+        if self.seen_lo <= self.seen_hi {
+            (self.lo, self.hi) = (self.seen_lo, self.seen_hi);
+        }
+    }
 }
 
 /// The curiosity bonus of ITD3 (docs/design.md §4): weight β and normaliser decay ρ.
@@ -217,11 +260,14 @@ struct Shard<T> {
     critic_grads: [Vec<f32>; 2],
     actor_grad: Vec<f32>,
     latent_grad: Vec<f32>,
-    /// Sums over the rows: squared errors of each critic, Q₁, y, bonus, Q₁(s, π(s)); max Q₁.
+    /// Sums over the rows: squared errors of each critic, Q₁, y, bonus, Q₁(s, π(s)); max Q₁;
+    /// least and greatest y.
     sq_err: [f32; 2],
     q_sum: f32,
     y_sum: f32,
     q_max: f32,
+    y_lo: f32,
+    y_hi: f32,
     bonus_sum: f32,
     actor_q_sum: f32,
 }
@@ -247,6 +293,8 @@ impl<T> Shard<T> {
             q_sum: 0.0,
             y_sum: 0.0,
             q_max: f32::NEG_INFINITY,
+            y_lo: f32::INFINITY,
+            y_hi: f32::NEG_INFINITY,
             bonus_sum: 0.0,
             actor_q_sum: 0.0,
         }
@@ -279,6 +327,8 @@ pub struct ActorCritic<N: Networks> {
     pub updates: u64,
     /// The normaliser `M` of the prediction error (training state: checkpointed).
     pub intrinsic_max: f32,
+    /// The value clipping's state (checkpointed; unused when `value_clip_every` is 0).
+    pub value_range: ValueRange,
     /// Seed of the target-noise stream (drawn per update).
     seed: u64,
     target_noise: Normal<f32>,
@@ -342,6 +392,7 @@ impl<N: Networks> ActorCritic<N> {
             critics,
             updates: 0,
             intrinsic_max: INTRINSIC_EPS,
+            value_range: ValueRange::START,
             seed,
         }
     }
@@ -368,6 +419,7 @@ impl<N: Networks> ActorCritic<N> {
             } else {
                 0.0
             },
+            value_range: self.value_range,
         }
     }
 
@@ -401,6 +453,7 @@ impl<N: Networks> ActorCritic<N> {
         if self.curiosity.is_some() {
             self.intrinsic_max = state.intrinsic_max;
         }
+        self.value_range = state.value_range;
         Ok(())
     }
 
@@ -479,6 +532,7 @@ impl<N: Networks> Agent for ActorCritic<N> {
             shards,
             whole,
             curiosity,
+            value_range,
             ..
         } = self;
         let nets = &*nets;
@@ -530,6 +584,7 @@ impl<N: Networks> Agent for ActorCritic<N> {
         // Steps 3-4 (per row) and 6 on every shard, then one Adam step per network.
         let scale = 2.0 / full as f32;
         let latent_params = latent.as_ref().map(|l| l.params.as_slice());
+        let clip = (cfg.value_clip_every > 0).then_some(*value_range);
         for_each_shard(shards, |s| {
             s.bonus_sum = 0.0;
             for i in 0..s.batch.rows {
@@ -541,9 +596,14 @@ impl<N: Networks> Agent for ActorCritic<N> {
                     }
                     None => s.batch.rew[i],
                 };
-                let min_q = s.target_q[0][i].min(s.target_q[1][i]);
+                let mut min_q = s.target_q[0][i].min(s.target_q[1][i]);
+                if let Some(range) = &clip {
+                    min_q = range.clip(min_q);
+                }
                 s.y[i] = reward + cfg.gamma * (1.0 - s.batch.terminal[i]) * min_q;
             }
+            s.y_lo = s.y.iter().fold(f32::INFINITY, |a, &y| a.min(y));
+            s.y_hi = s.y.iter().fold(f32::NEG_INFINITY, |a, &y| a.max(y));
             for (i, critic) in critics.iter().enumerate() {
                 nets.critic_value(&critic.params, i, &s.batch, &mut s.tapes, &mut s.q);
                 let mut sq = 0.0;
@@ -592,8 +652,20 @@ impl<N: Networks> Agent for ActorCritic<N> {
             ..UpdateStats::default()
         };
 
-        // Step 7, every `policy_delay` updates: actor ascent on the updated Q₁.
+        // Step 4's range: the extremes of this update's targets, the range in force refreshed
+        // every `value_clip_every` updates.
         self.updates += 1;
+        if cfg.value_clip_every > 0 {
+            for s in shards.iter() {
+                value_range.seen_lo = value_range.seen_lo.min(s.y_lo);
+                value_range.seen_hi = value_range.seen_hi.max(s.y_hi);
+            }
+            if self.updates.is_multiple_of(cfg.value_clip_every as u64) {
+                value_range.refresh();
+            }
+        }
+
+        // Step 7, every `policy_delay` updates: actor ascent on the updated Q₁.
         let delayed = self.updates.is_multiple_of(cfg.policy_delay as u64);
         if delayed {
             // c · mean over the full batch and the action dimensions

@@ -40,6 +40,10 @@ pub struct Td3Config {
     /// otherwise never starts again.
     #[serde(default)]
     pub saturation_penalty: f32,
+    /// Updates between refreshes of the value clipping's range (TD7's value clipping,
+    /// [`crate::rl::core::ValueRange`]); 0: no clipping, as in the paper's TD3.
+    #[serde(default)]
+    pub value_clip_every: usize,
 }
 
 impl Default for Td3Config {
@@ -55,6 +59,7 @@ impl Default for Td3Config {
             critic_lr: 3e-4,
             batch_size: 256,
             saturation_penalty: 0.0,
+            value_clip_every: 0,
         }
     }
 }
@@ -458,6 +463,44 @@ mod tests {
         assert!(s2.actor_loss.is_some());
         assert_ne!(agent.actor.params, actor0);
         assert_ne!(agent.critics[0].target, target0);
+    }
+
+    /// A target critic that extrapolates to 10⁶ cannot reach the TD target once value clipping
+    /// is on: before the first refresh the bootstrap is clipped to `[0, 0]` (so `y = r`), then
+    /// to the extremes of the targets seen, which grow only as the rewards allow. Without
+    /// clipping the 10⁶ goes straight into `y`. The range is training state: a snapshot
+    /// carries it.
+    #[test]
+    fn value_clipping_keeps_an_extrapolating_critic_out_of_its_targets() {
+        let batch = filled_batch(8, 3, 2, 3);
+        let mean_r = batch.rew.iter().sum::<f32>() / 8.0;
+        let cfg = |every| Td3Config {
+            hidden: 8,
+            batch_size: 8,
+            value_clip_every: every,
+            ..Td3Config::default()
+        };
+        let run = |every| {
+            let mut agent = Td3::new(3, 2, cfg(every), 1, 1);
+            for c in &mut agent.critics {
+                *c.target.last_mut().expect("a bias") = 1e6;
+            }
+            let first = agent.update(&batch).target_q_mean;
+            let second = agent.update(&batch).target_q_mean;
+            (first, second, agent)
+        };
+        let (first, second, agent) = run(1);
+        assert!((first - mean_r).abs() < 1e-5, "{first} vs mean reward {mean_r}");
+        // |r| < 1, so after two updates every target lies within ±(1 + γ)
+        assert!(second.abs() < 2.0, "{second}");
+        let range = agent.value_range;
+        assert!(range.lo >= -2.0 && range.hi <= 2.0 && range.lo < range.hi, "{range:?}");
+        let mut resumed = Td3::new(3, 2, cfg(1), 1, 1);
+        resumed.restore(agent.snapshot()).expect("same shapes");
+        assert_eq!(resumed.value_range, range);
+
+        let (unclipped, _, _) = run(0);
+        assert!(unclipped > 1e5, "{unclipped}");
     }
 
     #[test]

@@ -40,6 +40,11 @@ pub const DEFAULT_GENERATED_SHARE: f32 = 0.5;
 /// free path (docs/design.md §1); `straight` is the paper's reading.
 pub const DEFAULT_PROGRESS_METRIC: ProgressMetric = ProgressMetric::Geodesic;
 
+/// Updates between refreshes of the value clipping's range unless a run says otherwise
+/// (TD7's value clipping, from its target-update period; docs/design.md §4); 0 is the
+/// paper's unclipped target.
+pub const DEFAULT_VALUE_CLIP_EVERY: usize = 250;
+
 /// Which algorithm (and ablation) a run trains.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
@@ -128,6 +133,7 @@ impl RunConfig {
         // our intrinsic normaliser (docs/design.md §4); 1.0 is the paper's literal reading
         agent.intrinsic_max_decay = crate::rl::itd3::DECAYING_MAX;
         world.reward.progress_metric = DEFAULT_PROGRESS_METRIC;
+        agent.td3.value_clip_every = DEFAULT_VALUE_CLIP_EVERY;
         match algo {
             Algo::Itd3NoIntrinsic => agent.beta = 0.0,
             Algo::Itd3NoMmd => agent.lambda = 0.0,
