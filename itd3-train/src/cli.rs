@@ -175,8 +175,9 @@ struct TrainArgs {
     #[arg(long, default_value_t = 10_000, value_parser = count)]
     eval_every: usize,
     /// Validation episodes per evaluation during training (the best evaluation picks the
-    /// exported policy; validation episodes are never test episodes).
-    #[arg(long, default_value_t = 100, value_parser = count)]
+    /// exported policy; validation episodes are never test episodes). 300 keep the choice's
+    /// noise near ±2 points; they cost about a second per evaluation.
+    #[arg(long, default_value_t = 300, value_parser = count)]
     eval_episodes: usize,
     /// Held-out episodes of the final evaluation.
     #[arg(long, default_value_t = 1000, value_parser = count)]
