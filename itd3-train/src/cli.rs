@@ -39,6 +39,9 @@ macro_rules! out {
     }};
 }
 
+/// Validation episodes per evaluation unless a run says otherwise (`--eval-episodes`).
+const DEFAULT_EVAL_EPISODES: usize = 300;
+
 #[derive(Parser)]
 #[command(
     name = "itd3-train",
@@ -177,7 +180,7 @@ struct TrainArgs {
     /// Validation episodes per evaluation during training (the best evaluation picks the
     /// exported policy; validation episodes are never test episodes). 300 keep the choice's
     /// noise near ±2 points; they cost about a second per evaluation.
-    #[arg(long, default_value_t = 300, value_parser = count)]
+    #[arg(long, default_value_t = DEFAULT_EVAL_EPISODES, value_parser = count)]
     eval_episodes: usize,
     /// Held-out episodes of the final evaluation.
     #[arg(long, default_value_t = 1000, value_parser = count)]
@@ -286,6 +289,9 @@ struct CompareArgs {
     /// Held-out episodes of each final evaluation.
     #[arg(long, default_value_t = 1000, value_parser = count)]
     final_episodes: usize,
+    /// Validation episodes per evaluation during training (as `train --eval-episodes`).
+    #[arg(long, default_value_t = DEFAULT_EVAL_EPISODES, value_parser = count)]
+    eval_episodes: usize,
     /// Threads per run.
     #[arg(long, default_value_t = 2, value_parser = count)]
     threads: usize,
@@ -883,6 +889,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         seed,
         threads: args.threads,
         final_episodes: args.final_episodes,
+        eval_episodes: args.eval_episodes,
         generated_share: args.generated_share,
         progress_metric: args.progress_metric,
         value_clip_every: args.value_clip_every,
