@@ -490,11 +490,17 @@ mod tests {
             (first, second, agent)
         };
         let (first, second, agent) = run(1);
-        assert!((first - mean_r).abs() < 1e-5, "{first} vs mean reward {mean_r}");
+        assert!(
+            (first - mean_r).abs() < 1e-5,
+            "{first} vs mean reward {mean_r}"
+        );
         // |r| < 1, so after two updates every target lies within ±(1 + γ)
         assert!(second.abs() < 2.0, "{second}");
         let range = agent.value_range;
-        assert!(range.lo >= -2.0 && range.hi <= 2.0 && range.lo < range.hi, "{range:?}");
+        assert!(
+            range.lo >= -2.0 && range.hi <= 2.0 && range.lo < range.hi,
+            "{range:?}"
+        );
         let mut resumed = Td3::new(3, 2, cfg(1), 1, 1);
         resumed.restore(agent.snapshot()).expect("same shapes");
         assert_eq!(resumed.value_range, range);
