@@ -40,7 +40,7 @@ macro_rules! out {
 }
 
 /// Validation episodes per evaluation unless a run says otherwise (`--eval-episodes`).
-const DEFAULT_EVAL_EPISODES: usize = 300;
+const DEFAULT_EVAL_EPISODES: usize = 100;
 
 #[derive(Parser)]
 #[command(
@@ -178,8 +178,7 @@ struct TrainArgs {
     #[arg(long, default_value_t = 10_000, value_parser = count)]
     eval_every: usize,
     /// Validation episodes per evaluation during training (the best evaluation picks the
-    /// exported policy; validation episodes are never test episodes). 300 keep the choice's
-    /// noise near ±2 points; they cost about a second per evaluation.
+    /// exported policy; validation episodes are never test episodes).
     #[arg(long, default_value_t = DEFAULT_EVAL_EPISODES, value_parser = count)]
     eval_episodes: usize,
     /// Held-out episodes of the final evaluation.
@@ -194,8 +193,8 @@ struct TrainArgs {
     #[arg(long, value_enum, default_value_t = DEFAULT_PROGRESS_METRIC)]
     progress_metric: ProgressMetric,
     /// Updates between refreshes of the range the TD target's bootstrapped value is clipped
-    /// to (TD7's value clipping, ours: it keeps a critic from feeding its own extrapolation
-    /// back into its targets); 0: no clipping, as in the paper.
+    /// to (TD7's value clipping, an option of ours against a critic feeding its own
+    /// extrapolation back into its targets; TD7 uses 250); 0: no clipping, as in the paper.
     #[arg(long, default_value_t = DEFAULT_VALUE_CLIP_EVERY)]
     value_clip_every: usize,
     /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
@@ -306,8 +305,8 @@ struct CompareArgs {
     #[arg(long, value_enum, default_value_t = DEFAULT_PROGRESS_METRIC)]
     progress_metric: ProgressMetric,
     /// Updates between refreshes of the range the TD target's bootstrapped value is clipped
-    /// to (TD7's value clipping, ours: it keeps a critic from feeding its own extrapolation
-    /// back into its targets); 0: no clipping, as in the paper.
+    /// to (TD7's value clipping, an option of ours against a critic feeding its own
+    /// extrapolation back into its targets; TD7 uses 250); 0: no clipping, as in the paper.
     #[arg(long, default_value_t = DEFAULT_VALUE_CLIP_EVERY)]
     value_clip_every: usize,
     /// Name of the README section to write (default: WORLD-PRESET, with `-share<S>` for a

@@ -40,10 +40,10 @@ pub const DEFAULT_GENERATED_SHARE: f32 = 0.5;
 /// free path (docs/design.md §1); `straight` is the paper's reading.
 pub const DEFAULT_PROGRESS_METRIC: ProgressMetric = ProgressMetric::Geodesic;
 
-/// Updates between refreshes of the value clipping's range unless a run says otherwise
-/// (TD7's value clipping, from its target-update period; docs/design.md §4); 0 is the
-/// paper's unclipped target.
-pub const DEFAULT_VALUE_CLIP_EVERY: usize = 250;
+/// Updates between refreshes of the value clipping's range unless a run says otherwise: 0,
+/// the paper's unclipped target. TD7 refreshes every 250 updates (its target-update period),
+/// which is what `--value-clip-every 250` gives (docs/design.md §3).
+pub const DEFAULT_VALUE_CLIP_EVERY: usize = 0;
 
 /// Which algorithm (and ablation) a run trains.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
