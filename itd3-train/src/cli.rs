@@ -22,8 +22,8 @@ use crate::rl::train::{LoopState, MetricsRow, Trainer};
 use crate::run::export::weight_file;
 use crate::run::{
     create_run_dir, evaluate_file, export_both, obs_dim, read_checkpoint, read_config,
-    write_checkpoint, write_config, write_metrics, Algo, AnyAgent, BestPolicy, Checkpoint,
-    PresetName, RunConfig, RunDir, RunError, RuntimePolicy, DEFAULT_GENERATED_SHARE,
+    read_metrics, write_checkpoint, write_config, write_metrics, Algo, AnyAgent, BestPolicy,
+    Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy, DEFAULT_GENERATED_SHARE,
     DEFAULT_PROGRESS_METRIC, DEFAULT_VALUE_CLIP_EVERY,
 };
 use clap::{Args, Parser, Subcommand};
@@ -916,8 +916,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         })?,
         Err(_) => train(t)?,
     };
-    let ck = read_checkpoint(&dir.checkpoint())?;
-    let metrics = &ck.state.metrics;
+    let metrics = read_metrics(&dir.metrics())?;
     out!(
         "{}: success {}, collision {}, timeout {}",
         out.display(),
@@ -927,11 +926,11 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
     );
     Ok(RunSummary {
         report,
-        steps: ck.state.step,
+        steps: metrics.last().map_or(0, |r| r.step),
         wall_seconds: metrics.last().map_or(0.0, |r| r.wall_seconds),
         curve: metrics
             .iter()
-            .map(|r| (r.step as f64, r.eval.success_rate))
+            .map(|r| (r.step as f64, r.eval_success))
             .collect(),
     })
 }

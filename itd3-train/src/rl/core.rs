@@ -86,7 +86,8 @@ impl Trainable {
 }
 
 /// An agent's learnable state: every network (parameters, target, optimiser), the update
-/// count (which seeds the target noise) and, for ITD3, the intrinsic reward's normaliser.
+/// count (which seeds the target noise), for ITD3 the intrinsic reward's normaliser, and the
+/// value clipping's range.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct AgentState {
     /// Networks in a fixed order (TD3: actor, critics; ITD3: encoder/predictor, actor, critics).
@@ -99,7 +100,7 @@ pub struct AgentState {
     pub value_range: ValueRange,
 }
 
-/// Value clipping, from TD7 (Fujimoto et al. 2023; docs/design.md §4): the bootstrapped value
+/// Value clipping, from TD7 (Fujimoto et al. 2023; docs/design.md §3): the bootstrapped value
 /// `min_i Q_t,i(s', a')` of the TD target is clipped to `[lo, hi]`, the extremes of every TD
 /// target computed up to the last refresh (every `value_clip_every` updates). A critic that
 /// starts to extrapolate beyond any return the data has shown then cannot feed its error back

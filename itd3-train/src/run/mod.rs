@@ -547,6 +547,66 @@ pub fn write_checkpoint(path: &Path, ck: &Checkpoint) -> Result<(), RunError> {
     write_atomic(path, &bytes)
 }
 
+/// What a comparison needs of one `metrics.csv` row: the step, the wall time and the
+/// validation success.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MetricsPoint {
+    /// Environment steps so far.
+    pub step: usize,
+    /// Wall-clock seconds of training so far.
+    pub wall_seconds: f64,
+    /// Validation success at this step.
+    pub eval_success: f64,
+}
+
+/// Reads [`MetricsPoint`]s from a `metrics.csv` that [`write_metrics`] wrote. A comparison
+/// reads these rather than the checkpoint, which also holds the replay buffer and whose
+/// binary format changes when the agent's state does.
+pub fn read_metrics(path: &Path) -> Result<Vec<MetricsPoint>, RunError> {
+    let text = fs::read_to_string(path).map_err(io("cannot read metrics", path))?;
+    let bad = |line: usize, message: String| RunError::Format {
+        what: "metrics file",
+        path: path.display().to_string(),
+        message: format!("line {line}: {message}"),
+    };
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let column = |name: &str| {
+        header
+            .iter()
+            .position(|c| *c == name)
+            .ok_or_else(|| bad(1, format!("no column `{name}`")))
+    };
+    let (step, wall, success) = (
+        column("step")?,
+        column("wall_seconds")?,
+        column("eval_success")?,
+    );
+    lines
+        .enumerate()
+        .map(|(k, line)| {
+            let fields: Vec<&str> = line.split(',').collect();
+            let field = |c: usize, name: &str| {
+                fields
+                    .get(c)
+                    .ok_or_else(|| bad(k + 2, format!("no `{name}` field")))
+            };
+            let number = |c: usize, name: &str| {
+                field(c, name)?
+                    .parse::<f64>()
+                    .map_err(|e| bad(k + 2, format!("`{name}`: {e}")))
+            };
+            Ok(MetricsPoint {
+                step: field(step, "step")?
+                    .parse()
+                    .map_err(|e| bad(k + 2, format!("`step`: {e}")))?,
+                wall_seconds: number(wall, "wall_seconds")?,
+                eval_success: number(success, "eval_success")?,
+            })
+        })
+        .collect()
+}
+
 /// Writes the metrics rows as CSV.
 pub fn write_metrics(path: &Path, rows: &[MetricsRow]) -> Result<(), RunError> {
     let mut s = String::from(
@@ -677,6 +737,60 @@ pub fn write_config(path: &Path, cfg: &RunConfig) -> Result<(), RunError> {
 mod tests {
     use super::*;
     use crate::rl::train::Trainer;
+
+    #[test]
+    fn metrics_read_back_as_written() {
+        let eval = |success_rate| EvalReport {
+            episodes: 100,
+            success_rate,
+            collision_rate: 0.1,
+            timeout_rate: 0.0,
+            collision_or_timeout_rate: 0.1,
+            mean_steps_to_goal: None,
+            mean_return: -3.0,
+        };
+        let row = |step, wall_seconds, success| MetricsRow {
+            step,
+            wall_seconds,
+            episodes: 7,
+            train_success: 0.5,
+            eval: eval(success),
+            critic_loss: 1.0,
+            actor_loss: -1.0,
+            q_mean: 2.0,
+            target_q_mean: 2.0,
+            q_max: 9.0,
+            encoder_loss: 0.0,
+            intrinsic_mean: 0.0,
+        };
+        let dir = std::env::temp_dir().join(format!("itd3-metrics-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("metrics.csv");
+        write_metrics(&path, &[row(10_000, 12.5, 0.25), row(20_000, 30.0, 0.75)]).unwrap();
+        let points = read_metrics(&path).unwrap();
+        assert_eq!(
+            points,
+            [
+                MetricsPoint {
+                    step: 10_000,
+                    wall_seconds: 12.5,
+                    eval_success: 0.25
+                },
+                MetricsPoint {
+                    step: 20_000,
+                    wall_seconds: 30.0,
+                    eval_success: 0.75
+                },
+            ]
+        );
+        fs::write(&path, "step,wall_seconds\n1,2\n").unwrap();
+        let e = read_metrics(&path).unwrap_err().to_string();
+        assert!(e.contains("eval_success"), "{e}");
+        fs::write(&path, "step,wall_seconds,eval_success\n1,x,0.5\n").unwrap();
+        let e = read_metrics(&path).unwrap_err().to_string();
+        assert!(e.contains("line 2") && e.contains("wall_seconds"), "{e}");
+        fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn every_preset_and_algorithm_validates() {
