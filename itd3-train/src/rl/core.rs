@@ -261,14 +261,11 @@ struct Shard<T> {
     critic_grads: [Vec<f32>; 2],
     actor_grad: Vec<f32>,
     latent_grad: Vec<f32>,
-    /// Sums over the rows: squared errors of each critic, Q₁, y, bonus, Q₁(s, π(s)); max Q₁;
-    /// least and greatest y.
+    /// Sums over the rows: squared errors of each critic, Q₁, y, bonus, Q₁(s, π(s)); max Q₁.
     sq_err: [f32; 2],
     q_sum: f32,
     y_sum: f32,
     q_max: f32,
-    y_lo: f32,
-    y_hi: f32,
     bonus_sum: f32,
     actor_q_sum: f32,
 }
@@ -294,8 +291,6 @@ impl<T> Shard<T> {
             q_sum: 0.0,
             y_sum: 0.0,
             q_max: f32::NEG_INFINITY,
-            y_lo: f32::INFINITY,
-            y_hi: f32::NEG_INFINITY,
             bonus_sum: 0.0,
             actor_q_sum: 0.0,
         }
@@ -603,8 +598,6 @@ impl<N: Networks> Agent for ActorCritic<N> {
                 }
                 s.y[i] = reward + cfg.gamma * (1.0 - s.batch.terminal[i]) * min_q;
             }
-            s.y_lo = s.y.iter().fold(f32::INFINITY, |a, &y| a.min(y));
-            s.y_hi = s.y.iter().fold(f32::NEG_INFINITY, |a, &y| a.max(y));
             for (i, critic) in critics.iter().enumerate() {
                 nets.critic_value(&critic.params, i, &s.batch, &mut s.tapes, &mut s.q);
                 let mut sq = 0.0;
@@ -657,9 +650,9 @@ impl<N: Networks> Agent for ActorCritic<N> {
         // every `value_clip_every` updates.
         self.updates += 1;
         if cfg.value_clip_every > 0 {
-            for s in shards.iter() {
-                value_range.seen_lo = value_range.seen_lo.min(s.y_lo);
-                value_range.seen_hi = value_range.seen_hi.max(s.y_hi);
+            for &y in shards.iter().flat_map(|s| &s.y) {
+                value_range.seen_lo = value_range.seen_lo.min(y);
+                value_range.seen_hi = value_range.seen_hi.max(y);
             }
             if self.updates.is_multiple_of(cfg.value_clip_every as u64) {
                 value_range.refresh();
