@@ -15,7 +15,7 @@ use crate::report::compare::{replace_section, results_section, results_table, Ru
 use crate::report::failures::{evaluate_failures, FailureReport};
 use crate::report::plot::{draw_curves, draw_run, Curve};
 use crate::report::render::{draw_episodes, EpisodeTrace};
-use crate::report::ship::{evaluate_rooms, ShippedFile};
+use crate::report::ship::{evaluate_rooms, test_rooms, ShippedFile};
 use crate::rl::eval::{evaluate, EvalReport};
 use crate::rl::seeds::EpisodeSet;
 use crate::rl::train::{LoopState, MetricsRow, Trainer};
@@ -234,7 +234,9 @@ struct EvalArgs {
     /// Weight file to evaluate.
     #[arg(long)]
     weights: PathBuf,
-    /// World file, or `default` / `generated` for a built-in world; `default` if omitted.
+    /// World file, or `default` / `generated` for a built-in world, or `all` for the default
+    /// world, the generated test set and every example world in `itd3-train/worlds/`;
+    /// `default` if omitted.
     #[arg(long)]
     world: Option<PathBuf>,
     /// Held-out episodes.
@@ -247,7 +249,7 @@ struct EvalArgs {
     #[arg(long)]
     json: bool,
     /// Also write a picture of each failed episode and a table of their causes
-    /// (`causes.csv`) into this directory.
+    /// (`causes.csv`) into this directory (with `--world all`, one subdirectory per world).
     #[arg(long)]
     failures: Option<PathBuf>,
     /// With --failures: draw at most this many episodes.
@@ -321,6 +323,14 @@ struct CompareArgs {
     /// plot copied to docs/results/ beside it.
     #[arg(long)]
     readme: Option<PathBuf>,
+}
+
+/// The JSON `eval --world all --json` prints for each world.
+#[derive(Serialize)]
+struct WorldEvalJson {
+    world: String,
+    #[serde(flatten)]
+    eval: EvalJson,
 }
 
 /// The JSON `eval --json` prints.
@@ -696,32 +706,68 @@ fn evaluate_failures_file(
 }
 
 fn eval(args: EvalArgs) -> Result<(), RunError> {
-    let world = load_world(&args.world)?;
+    let all = args.world.as_deref().and_then(|p| p.to_str()) == Some("all");
+    let worlds = if all {
+        let mut w = vec![WorldConfig::default()];
+        w.extend(test_rooms()?);
+        w
+    } else {
+        vec![load_world(&args.world)?]
+    };
     let bytes = std::fs::read(&args.weights).map_err(|source| RunError::Io {
         what: "cannot read weight file",
         path: args.weights.display().to_string(),
         source,
     })?;
-    let r = match &args.failures {
-        None => evaluate_file(&bytes, &world, args.episodes, args.seed)?,
-        Some(dir) => {
-            let report = evaluate_failures_file(&bytes, &world, &args, dir)?;
-            out!("{}", report.table_text().trim_end());
-            report.eval
+    let mut results = Vec::with_capacity(worlds.len());
+    for world in &worlds {
+        let r = match &args.failures {
+            None => evaluate_file(&bytes, world, args.episodes, args.seed)?,
+            Some(dir) => {
+                let dir = if all {
+                    dir.join(&world.name)
+                } else {
+                    dir.clone()
+                };
+                let report = evaluate_failures_file(&bytes, world, &args, &dir)?;
+                out!("{}", report.table_text().trim_end());
+                report.eval
+            }
+        };
+        if !args.json {
+            out!(
+                "{} held-out episodes on `{}`: {}",
+                r.episodes,
+                world.name,
+                rates(&r)
+            );
         }
-    };
+        results.push((world.name.clone(), r));
+    }
     if args.json {
-        out!(
-            "{}",
-            serde_json::to_string(&eval_json(&r)).unwrap_or_default()
-        );
-    } else {
-        out!(
-            "{} held-out episodes on `{}`: {}",
-            r.episodes,
-            world.name,
-            rates(&r)
-        );
+        let json = if all {
+            let rows: Vec<WorldEvalJson> = results
+                .iter()
+                .map(|(world, r)| WorldEvalJson {
+                    world: world.clone(),
+                    eval: eval_json(r),
+                })
+                .collect();
+            serde_json::to_string(&rows)
+        } else {
+            serde_json::to_string(&eval_json(&results[0].1))
+        };
+        out!("{}", json.unwrap_or_default());
+    } else if all {
+        out!("\n| world | success | collision | timeout |\n|---|---:|---:|---:|");
+        for (world, r) in &results {
+            out!(
+                "| {world} | {} | {} | {} |",
+                percent(r.success_rate),
+                percent(r.collision_rate),
+                percent(r.timeout_rate)
+            );
+        }
     }
     Ok(())
 }
@@ -1218,5 +1264,44 @@ mod tests {
             );
         }
         assert!(Cli::try_parse_from(["itd3-train", "train", "--threads", "1"]).is_ok());
+    }
+
+    /// `eval --world all` tests on the default world, the generated test set and every example
+    /// world, and with `--failures` gives each its own table of causes.
+    #[test]
+    fn eval_on_all_worlds_covers_every_test_room() {
+        let dir = std::env::temp_dir().join(format!("itd3-eval-all-{}", std::process::id()));
+        let weights = Path::new(env!("CARGO_MANIFEST_DIR")).join("../weights/td3-compact-f32.itd3");
+        let cli = Cli::try_parse_from([
+            "itd3-train".as_ref(),
+            "eval".as_ref(),
+            "--weights".as_ref(),
+            weights.as_os_str(),
+            "--world".as_ref(),
+            "all".as_ref(),
+            "--episodes".as_ref(),
+            "4".as_ref(),
+            "--failures".as_ref(),
+            dir.as_os_str(),
+            "--pictures".as_ref(),
+            "1".as_ref(),
+        ] as [&std::ffi::OsStr; 12])
+        .expect("arguments parse");
+        let Some(Command::Eval(args)) = cli.command else {
+            panic!("not an eval command");
+        };
+        eval(args).expect("eval on every world");
+        let mut names = vec!["default".to_string()];
+        names.extend(
+            test_rooms()
+                .expect("example worlds")
+                .into_iter()
+                .map(|w| w.name),
+        );
+        assert!(names.len() >= 6, "{names:?}");
+        for name in &names {
+            assert!(dir.join(name).join("causes.csv").is_file(), "{name}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
