@@ -2,7 +2,8 @@
 //! trainer's speed is judged by: TD3 with the paper's widths, ITD3 with the paper's widths and
 //! ITD3 compact. Throughput is in FLOP of matrix products (criterion prints it as elem/s), so
 //! the figures read as GFLOP/s; the `faer_matmul` group measures faer's own f32 product at the
-//! shapes the updates use, in the same run, for the fraction of the machine's peak.
+//! shapes the updates use, in the same run, for the fraction of the machine's peak. Each timing
+//! loop runs inside its rayon pool, as the trainer's loop does.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use faer::linalg::matmul::matmul;
@@ -91,8 +92,10 @@ fn bench_updates(c: &mut Criterion) {
             } else {
                 Box::new(Td3::new(OBS, ACT, cfg.td3, 0, threads))
             };
+            // the timing loop runs inside the pool, as the trainer's loop does: a pool entry
+            // per call would add a thread wake-up to every update
             group.bench_function(BenchmarkId::new("threads", threads), |b| {
-                b.iter(|| pool.install(|| agent.update(&batch)))
+                pool.install(|| b.iter(|| agent.update(&batch)))
             });
         }
         group.finish();
@@ -137,7 +140,7 @@ fn bench_faer(c: &mut Criterion) {
             let pool = pool(threads);
             let id = BenchmarkId::new(format!("{m}x{k}x{n}"), format!("threads_{threads}"));
             group.bench_function(id, |bench| {
-                bench.iter(|| pool.install(|| product(&mut out, &a, &b, par)))
+                pool.install(|| bench.iter(|| product(&mut out, &a, &b, par)))
             });
         }
         // two single-threaded products side by side: what two shards get
@@ -147,8 +150,8 @@ fn bench_faer(c: &mut Criterion) {
             group.throughput(Throughput::Elements((4 * m * k * n) as u64));
             let id = BenchmarkId::new(format!("{m}x{k}x{n}"), "two_side_by_side");
             group.bench_function(id, |bench| {
-                bench.iter(|| {
-                    pool.install(|| {
+                pool.install(|| {
+                    bench.iter(|| {
                         rayon::join(
                             || product(&mut out, &a, &b, Par::Seq),
                             || product(&mut out2, &a, &b, Par::Seq),
