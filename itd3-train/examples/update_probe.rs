@@ -1,5 +1,7 @@
 //! Times TD3 or ITD3 updates at batch 256 without criterion's overhead:
-//! `cargo run -p itd3-train --release --example update_probe -- [itd3|td3] [paper|compact] [threads]`.
+//! `cargo run -p itd3-train --release --example update_probe -- [itd3|td3] [paper|compact] [threads] [gap_us]`;
+//! `gap_us` spins that long on the calling thread between updates (as the training loop's step
+//! does), and only the updates are timed.
 use itd3_train::rl::agent::Agent;
 use itd3_train::rl::itd3::{Itd3, Itd3Config};
 use itd3_train::rl::replay::Batch;
@@ -11,6 +13,8 @@ fn main() {
     let algo = args.next().unwrap_or_else(|| "itd3".into());
     let preset = args.next().unwrap_or_else(|| "compact".into());
     let threads: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(2);
+    let gap =
+        std::time::Duration::from_micros(args.next().and_then(|s| s.parse().ok()).unwrap_or(0));
     let mut cfg = Itd3Config::default();
     if preset == "compact" {
         cfg.td3.hidden = 64;
@@ -32,11 +36,17 @@ fn main() {
             Box::new(Itd3::new(29, 2, cfg, 0, threads))
         };
         let n = if preset == "compact" { 2000 } else { 200 };
-        let t = Instant::now();
+        let mut timed = std::time::Duration::ZERO;
         for _ in 0..n {
+            let t = Instant::now();
             agent.update(&b);
+            timed += t.elapsed();
+            let g = Instant::now();
+            while g.elapsed() < gap {
+                std::hint::spin_loop();
+            }
         }
-        let dt = t.elapsed().as_secs_f64() / n as f64;
+        let dt = timed.as_secs_f64() / n as f64;
         println!(
             "{algo} {preset}: {:.2} ms/update, {:.0} updates/s on {threads} thread(s)",
             dt * 1e3,
