@@ -42,6 +42,10 @@ macro_rules! out {
 /// Validation episodes per evaluation unless a run says otherwise (`--eval-episodes`).
 const DEFAULT_EVAL_EPISODES: usize = 100;
 
+/// Environment steps of a run unless `--steps` says otherwise, for `train` and `compare` alike
+/// (so a comparison's runs are the default command's recipe).
+const DEFAULT_STEPS: usize = 350_000;
+
 #[derive(Parser)]
 #[command(
     name = "itd3-train",
@@ -166,7 +170,7 @@ struct TrainArgs {
     #[arg(long)]
     world: Option<PathBuf>,
     /// Environment steps to train for (the default fits in about 15 minutes on 2 cores).
-    #[arg(long, default_value_t = 350_000, value_parser = count)]
+    #[arg(long, default_value_t = DEFAULT_STEPS, value_parser = count)]
     steps: usize,
     /// Run seed (weights, exploration, training episodes).
     #[arg(long, default_value_t = 0)]
@@ -284,8 +288,8 @@ struct CompareArgs {
     /// World file, or `default` / `generated` for a built-in world; `default` if omitted.
     #[arg(long)]
     world: Option<PathBuf>,
-    /// Environment steps per run.
-    #[arg(long, default_value_t = 300_000, value_parser = count)]
+    /// Environment steps per run (as `train`'s default).
+    #[arg(long, default_value_t = DEFAULT_STEPS, value_parser = count)]
     steps: usize,
     /// Held-out episodes of each final evaluation.
     #[arg(long, default_value_t = 1000, value_parser = count)]
@@ -1264,6 +1268,21 @@ mod tests {
             );
         }
         assert!(Cli::try_parse_from(["itd3-train", "train", "--threads", "1"]).is_ok());
+    }
+
+    /// A comparison's runs are, by default, the default command's: same steps, same mix.
+    #[test]
+    fn compare_defaults_to_the_train_recipe() {
+        let parse = |cmd: &str| Cli::try_parse_from(["itd3-train", cmd]).expect("parses");
+        let (Some(Command::Train(t)), Some(Command::Compare(c))) =
+            (parse("train").command, parse("compare").command)
+        else {
+            panic!("not a train and a compare command");
+        };
+        assert_eq!(c.steps, t.steps);
+        assert_eq!(c.generated_share, t.generated_share);
+        assert_eq!(c.progress_metric, t.progress_metric);
+        assert_eq!(c.value_clip_every, t.value_clip_every);
     }
 
     /// `eval --world all` tests on the default world, the generated test set and every example
