@@ -123,10 +123,17 @@ fn product(out: &mut Mat<f32>, a: &Mat<f32>, b: &Mat<f32>, par: Par) {
 }
 
 /// faer's own product `(m, k) · (k, n)` at the updates' shapes: the whole batch (256 rows)
-/// and one of two shards (128 rows) against a 256-wide layer, on one thread and on two.
+/// and one of two shards (128 rows) against a 256-wide layer (paper widths) and a 64-wide one
+/// (compact), on one thread and on two.
 fn bench_faer(c: &mut Criterion) {
     let mut group = c.benchmark_group("faer_matmul");
-    for (m, k, n) in [(256, 256, 256), (128, 256, 256), (128, 512, 256)] {
+    for (m, k, n) in [
+        (256, 256, 256),
+        (128, 256, 256),
+        (128, 512, 256),
+        (256, 64, 64),
+        (128, 64, 64),
+    ] {
         let a = Mat::<f32>::from_fn(m, k, |i, j| ((i * 7 + j) % 13) as f32 * 0.1);
         let b = Mat::<f32>::from_fn(k, n, |i, j| ((i + 3 * j) % 11) as f32 * 0.1);
         let mut out = Mat::<f32>::zeros(m, n);
