@@ -9,7 +9,7 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use crate::env::world::{GeneratorConfig, NavWorld, ProgressMetric, WorldConfig};
+use crate::env::world::{GeneratorConfig, NavWorld, ProgressMetric, RewardConfig, WorldConfig};
 use crate::hil::{self, qemu::Qemu, Board, Input, Spread};
 use crate::report::compare::{replace_section, results_section, results_table, RunSummary};
 use crate::report::failures::{evaluate_failures, FailureReport};
@@ -408,6 +408,25 @@ fn percent(x: f64) -> String {
     format!("{:.1} %", 100.0 * x)
 }
 
+/// The run configuration `train`'s flags describe (without `--config` or `--resume`).
+fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
+    let world = load_world(&args.world)?;
+    let mut cfg = RunConfig::new(args.algo, args.preset, world);
+    cfg.threads = args.threads;
+    cfg.final_eval_episodes = args.final_episodes;
+    cfg.train.total_steps = args.steps;
+    cfg.train.seed = args.seed;
+    cfg.train.eval_every = args.eval_every;
+    cfg.train.eval_episodes = args.eval_episodes;
+    cfg.world.reward.progress_metric = args.progress_metric;
+    cfg.agent.td3.value_clip_every = args.value_clip_every;
+    cfg.train_generator = (args.generated_share != 0.0).then_some(GeneratorConfig {
+        share: args.generated_share,
+        ..GeneratorConfig::default()
+    });
+    Ok(cfg)
+}
+
 /// Trains (or resumes) a run; returns its directory and final report.
 fn train(args: TrainArgs) -> Result<(RunDir, EvalReport), RunError> {
     let (dir, cfg, checkpoint) = match &args.resume {
@@ -437,24 +456,7 @@ fn train(args: TrainArgs) -> Result<(RunDir, EvalReport), RunError> {
         None => {
             let cfg = match &args.config {
                 Some(path) => read_config(path)?,
-                None => {
-                    let world = load_world(&args.world)?;
-                    let mut cfg = RunConfig::new(args.algo, args.preset, world);
-                    cfg.threads = args.threads;
-                    cfg.final_eval_episodes = args.final_episodes;
-                    cfg.train.total_steps = args.steps;
-                    cfg.train.seed = args.seed;
-                    cfg.train.eval_every = args.eval_every;
-                    cfg.train.eval_episodes = args.eval_episodes;
-                    cfg.world.reward.progress_metric = args.progress_metric;
-                    cfg.agent.td3.value_clip_every = args.value_clip_every;
-                    cfg.train_generator =
-                        (args.generated_share != 0.0).then_some(GeneratorConfig {
-                            share: args.generated_share,
-                            ..GeneratorConfig::default()
-                        });
-                    cfg
-                }
+                None => run_config(&args)?,
             };
             // without --out: runs/<algo>-<preset>-seed<seed>, or -2, -3, … if that run exists
             let out = args.out.clone().unwrap_or_else(|| {
@@ -946,7 +948,28 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         quiet: true,
         ..TrainArgs::default()
     };
-    let (dir, report) = match read_config(&out.join("config.toml")) {
+    let stored = read_config(&out.join("config.toml"));
+    if let Ok(stored) = &stored {
+        // a run this comparison did not ask for must not be reported as one of its runs; the
+        // world may differ (a finished run is re-evaluated on the `--world` given)
+        let mut want = run_config(&t)?;
+        want.world = WorldConfig {
+            reward: RewardConfig {
+                progress_metric: args.progress_metric,
+                ..stored.world.reward
+            },
+            ..stored.world.clone()
+        };
+        if *stored != want {
+            return Err(RunError::Run(format!(
+                "{} holds a run with another configuration than this comparison asks for \
+                 (steps, seed, threads, training mix, reward or hyper-parameters); move it \
+                 away, or compare with the arguments it was trained with",
+                out.display()
+            )));
+        }
+    }
+    let (dir, report) = match stored {
         Ok(_) if out.join("report.json").exists() => {
             // a finished run from an earlier compare: re-evaluate its weight file
             let dir = RunDir(out.clone());
@@ -1268,6 +1291,40 @@ mod tests {
             );
         }
         assert!(Cli::try_parse_from(["itd3-train", "train", "--threads", "1"]).is_ok());
+    }
+
+    /// A directory holding a run of another recipe is refused, not reported as this
+    /// comparison's run; the same recipe is reused (and re-evaluated on another world).
+    #[test]
+    fn compare_refuses_a_run_of_another_recipe() {
+        let out = std::env::temp_dir().join(format!("itd3-compare-reuse-{}", std::process::id()));
+        let parse = |extra: &[&str]| {
+            let mut args = vec!["itd3-train", "compare", "--algos", "td3", "--seeds", "1"];
+            args.extend_from_slice(extra);
+            let out = out.to_str().expect("a UTF-8 temporary path");
+            args.extend_from_slice(&["--out", out]);
+            match Cli::try_parse_from(args).expect("parses").command {
+                Some(Command::Compare(c)) => c,
+                _ => panic!("not a compare command"),
+            }
+        };
+        let ours = parse(&["--steps", "1000"]);
+        let t = TrainArgs {
+            algo: Algo::Td3,
+            steps: 1000,
+            ..TrainArgs::default()
+        };
+        let run = out.join("td3-seed0");
+        std::fs::create_dir_all(&run).expect("run directory");
+        write_config(&run.join("config.toml"), &run_config(&t).expect("config")).expect("write");
+        let other = parse(&["--steps", "2000"]);
+        let err = compare_run(&other, Algo::Td3, 0).expect_err("another recipe is refused");
+        assert!(err.to_string().contains("another configuration"), "{err}");
+        // the same recipe is taken as this comparison's run (and, unfinished, resumed: it has
+        // no checkpoint here, so that fails on reading it, after the configuration check)
+        let err = compare_run(&ours, Algo::Td3, 0).expect_err("no checkpoint to resume");
+        assert!(!err.to_string().contains("another configuration"), "{err}");
+        let _ = std::fs::remove_dir_all(&out);
     }
 
     /// A comparison's runs are, by default, the default command's: same steps, same mix.
