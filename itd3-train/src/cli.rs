@@ -955,7 +955,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         let mut want = run_config(&t)?;
         want.world = WorldConfig {
             reward: RewardConfig {
-                progress_metric: args.progress_metric,
+                progress_metric: want.world.reward.progress_metric,
                 ..stored.world.reward
             },
             ..stored.world.clone()
@@ -1294,7 +1294,7 @@ mod tests {
     }
 
     /// A directory holding a run of another recipe is refused, not reported as this
-    /// comparison's run; the same recipe is reused (and re-evaluated on another world).
+    /// comparison's run; a run of the same recipe passes the check.
     #[test]
     fn compare_refuses_a_run_of_another_recipe() {
         let out = std::env::temp_dir().join(format!("itd3-compare-reuse-{}", std::process::id()));
