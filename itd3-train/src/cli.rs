@@ -23,8 +23,8 @@ use crate::run::export::weight_file;
 use crate::run::{
     create_run_dir, evaluate_file, export_both, obs_dim, read_checkpoint, read_config,
     read_metrics, write_checkpoint, write_config, write_metrics, Algo, AnyAgent, BestPolicy,
-    Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy, DEFAULT_GENERATED_SHARE,
-    DEFAULT_PROGRESS_METRIC, DEFAULT_VALUE_CLIP_EVERY,
+    Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy, DEFAULT_EXPLORATION_NOISE,
+    DEFAULT_GENERATED_SHARE, DEFAULT_PROGRESS_METRIC, DEFAULT_VALUE_CLIP_EVERY,
 };
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -201,6 +201,10 @@ struct TrainArgs {
     /// extrapolation back into its targets; TD7 uses 250); 0: no clipping, as in the paper.
     #[arg(long, default_value_t = DEFAULT_VALUE_CLIP_EVERY)]
     value_clip_every: usize,
+    /// Standard deviation of the Gaussian exploration noise added to the policy's actions
+    /// during training (0.1 as in TD3 and the paper; the README measures 0.2).
+    #[arg(long, default_value_t = DEFAULT_EXPLORATION_NOISE)]
+    exploration_noise: f32,
     /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
     /// an existing run directory is never overwritten.
     #[arg(long)]
@@ -315,6 +319,10 @@ struct CompareArgs {
     /// extrapolation back into its targets; TD7 uses 250); 0: no clipping, as in the paper.
     #[arg(long, default_value_t = DEFAULT_VALUE_CLIP_EVERY)]
     value_clip_every: usize,
+    /// Standard deviation of the Gaussian exploration noise added to the policy's actions
+    /// during training (0.1 as in TD3 and the paper; the README measures 0.2).
+    #[arg(long, default_value_t = DEFAULT_EXPLORATION_NOISE)]
+    exploration_noise: f32,
     /// Name of the README section to write (default: WORLD-PRESET, with `-share<S>` for a
     /// non-default training mix).
     #[arg(long, requires = "readme")]
@@ -420,6 +428,7 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     cfg.train.eval_episodes = args.eval_episodes;
     cfg.world.reward.progress_metric = args.progress_metric;
     cfg.agent.td3.value_clip_every = args.value_clip_every;
+    cfg.train.exploration_noise = args.exploration_noise;
     cfg.train_generator = (args.generated_share != 0.0).then_some(GeneratorConfig {
         share: args.generated_share,
         ..GeneratorConfig::default()
@@ -944,6 +953,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         generated_share: args.generated_share,
         progress_metric: args.progress_metric,
         value_clip_every: args.value_clip_every,
+        exploration_noise: args.exploration_noise,
         out: Some(out.clone()),
         quiet: true,
         ..TrainArgs::default()
@@ -963,7 +973,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         if *stored != want {
             return Err(RunError::Run(format!(
                 "{} holds a run with another configuration than this comparison asks for \
-                 (steps, seed, threads, training mix, reward or hyper-parameters); move it \
+                 (steps, seed, threads, training mix, reward, exploration noise or hyper-parameters); move it \
                  away, or compare with the arguments it was trained with",
                 out.display()
             )));
@@ -1009,14 +1019,15 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
 }
 
 /// The README section of a comparison: `WORLD-PRESET`, with `-share<S>` when the training mix
-/// is not the default, `-<metric>` when the progress metric is not and `-clip<N>` when the
-/// value clipping's period is not.
+/// is not the default, `-<metric>` when the progress metric is not, `-clip<N>` when the
+/// value clipping's period is not and `-noise<σ>` when the exploration noise is not.
 fn section_label(
     world: &str,
     preset: &str,
     share: f32,
     metric: ProgressMetric,
     clip_every: usize,
+    noise: f32,
 ) -> String {
     let mut label = format!("{world}-{preset}");
     if share != DEFAULT_GENERATED_SHARE {
@@ -1027,6 +1038,9 @@ fn section_label(
     }
     if clip_every != DEFAULT_VALUE_CLIP_EVERY {
         label += &format!("-clip{clip_every}");
+    }
+    if noise != DEFAULT_EXPLORATION_NOISE {
+        label += &format!("-noise{noise}");
     }
     label
 }
@@ -1104,6 +1118,7 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
                 args.generated_share,
                 args.progress_metric,
                 args.value_clip_every,
+                args.exploration_noise,
             )
         });
         let rel = format!("docs/results/{label}-success.png");
@@ -1293,6 +1308,28 @@ mod tests {
         assert!(Cli::try_parse_from(["itd3-train", "train", "--threads", "1"]).is_ok());
     }
 
+    /// `--exploration-noise` reaches the run's configuration, and a negative one is refused
+    /// before any run directory exists, by the configuration file's field name.
+    #[test]
+    fn exploration_noise_is_passed_on_and_a_negative_one_refused() {
+        let out = std::env::temp_dir().join(format!("itd3-noise-{}", std::process::id()));
+        let args = TrainArgs {
+            exploration_noise: 0.2,
+            ..TrainArgs::default()
+        };
+        assert_eq!(run_config(&args).unwrap().train.exploration_noise, 0.2);
+        let e = train(TrainArgs {
+            exploration_noise: -0.5,
+            out: Some(out.clone()),
+            quiet: true,
+            ..TrainArgs::default()
+        })
+        .err()
+        .expect("a negative noise is refused");
+        assert!(e.to_string().contains("train.exploration_noise"), "{e}");
+        assert!(!out.exists(), "nothing written");
+    }
+
     /// A directory holding a run of another recipe is refused, not reported as this
     /// comparison's run; a run of the same recipe passes the check.
     #[test]
@@ -1340,6 +1377,7 @@ mod tests {
         assert_eq!(c.generated_share, t.generated_share);
         assert_eq!(c.progress_metric, t.progress_metric);
         assert_eq!(c.value_clip_every, t.value_clip_every);
+        assert_eq!(c.exploration_noise, t.exploration_noise);
     }
 
     /// `eval --world all` tests on the default world, the generated test set and every example
