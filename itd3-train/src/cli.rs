@@ -973,8 +973,9 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         if *stored != want {
             return Err(RunError::Run(format!(
                 "{} holds a run with another configuration than this comparison asks for \
-                 (steps, seed, threads, training mix, reward, exploration noise or hyper-parameters); move it \
-                 away, or compare with the arguments it was trained with",
+                 (steps, seed, threads, training mix, reward, exploration noise or \
+                 hyper-parameters); move it away, or compare with the arguments it was trained \
+                 with",
                 out.display()
             )));
         }

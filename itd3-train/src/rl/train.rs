@@ -19,6 +19,10 @@ use crate::rl::eval::{evaluate, EvalReport};
 use crate::rl::replay::{Batch, ReplayBuffer};
 use crate::rl::seeds::{self, EpisodeSet, Stream};
 
+/// Standard deviation of the Gaussian exploration noise unless a run says otherwise: 0.1, TD3's
+/// and the paper's. `--exploration-noise 0.2` is our option (docs/design.md §3).
+pub const DEFAULT_EXPLORATION_NOISE: f32 = 0.1;
+
 /// The loop's settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -44,7 +48,7 @@ impl Default for TrainConfig {
         Self {
             total_steps: 100_000,
             warmup_steps: 5_000,
-            exploration_noise: 0.1,
+            exploration_noise: DEFAULT_EXPLORATION_NOISE,
             replay_capacity: 1_000_000,
             eval_every: 5_000,
             eval_episodes: 50,

@@ -45,10 +45,8 @@ pub const DEFAULT_PROGRESS_METRIC: ProgressMetric = ProgressMetric::Geodesic;
 /// which is what `--value-clip-every 250` gives (docs/design.md §3).
 pub const DEFAULT_VALUE_CLIP_EVERY: usize = 0;
 
-/// Standard deviation of the Gaussian exploration noise on the actions unless a run says
-/// otherwise: 0.1, TD3's and the paper's. `--exploration-noise 0.2` is our option
-/// (docs/design.md §3).
-pub const DEFAULT_EXPLORATION_NOISE: f32 = 0.1;
+/// The exploration noise unless a run says otherwise (the training loop's own default).
+pub use crate::rl::train::DEFAULT_EXPLORATION_NOISE;
 
 /// Which algorithm (and ablation) a run trains.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
@@ -139,10 +137,6 @@ impl RunConfig {
         agent.intrinsic_max_decay = crate::rl::itd3::DECAYING_MAX;
         world.reward.progress_metric = DEFAULT_PROGRESS_METRIC;
         agent.td3.value_clip_every = DEFAULT_VALUE_CLIP_EVERY;
-        let train = TrainConfig {
-            exploration_noise: DEFAULT_EXPLORATION_NOISE,
-            ..TrainConfig::default()
-        };
         match algo {
             Algo::Itd3NoIntrinsic => agent.beta = 0.0,
             Algo::Itd3NoMmd => agent.lambda = 0.0,
@@ -154,7 +148,7 @@ impl RunConfig {
             preset,
             threads: 2,
             final_eval_episodes: 1000,
-            train,
+            train: TrainConfig::default(),
             agent,
             world,
             train_generator: Some(GeneratorConfig {
