@@ -205,6 +205,11 @@ struct TrainArgs {
     /// during training (0.1 as in TD3 and the paper; the README measures 0.2).
     #[arg(long, default_value_t = DEFAULT_EXPLORATION_NOISE)]
     exploration_noise: f32,
+    /// Give the critics, never the actor, privileged features of the training world: the
+    /// free-path distance to the goal and its direction (an asymmetric actor-critic, ours;
+    /// the policy and its weight file are unchanged).
+    #[arg(long)]
+    privileged_critic: bool,
     /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
     /// an existing run directory is never overwritten.
     #[arg(long)]
@@ -429,6 +434,7 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     cfg.world.reward.progress_metric = args.progress_metric;
     cfg.agent.td3.value_clip_every = args.value_clip_every;
     cfg.train.exploration_noise = args.exploration_noise;
+    cfg.agent.td3.privileged_critic = args.privileged_critic;
     cfg.train_generator = (args.generated_share != 0.0).then_some(GeneratorConfig {
         share: args.generated_share,
         ..GeneratorConfig::default()
@@ -506,7 +512,8 @@ fn run_training(
     checkpoint: Option<Checkpoint>,
     quiet: bool,
 ) -> Result<EvalReport, RunError> {
-    let world = NavWorld::new(cfg.training_world())?;
+    let world =
+        NavWorld::new(cfg.training_world())?.with_privileged(cfg.agent.td3.privileged_critic);
     let mut agent = AnyAgent::new(cfg, obs_dim(&cfg.world));
     let (replay, state, mut best) = match checkpoint {
         Some(ck) => {

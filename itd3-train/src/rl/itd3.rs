@@ -19,7 +19,7 @@ use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 use crate::nn::{mean_bandwidth, mmd2_backward, mmd2_forward, Linear, MmdTape};
-use crate::rl::core::{ActorCritic, Curiosity, InitialParams, Networks, Weights};
+use crate::rl::core::{policy_columns, ActorCritic, Curiosity, InitialParams, Networks, Weights};
 use crate::rl::latent::{
     ActorTape, CriticTape, EncoderPredictor, EncoderTape, LatentActor, LatentCritic, PredictorTape,
 };
@@ -81,6 +81,9 @@ pub struct LatentNets {
     pub actor: LatentActor,
     /// Layout of each critic.
     pub critic: LatentCritic,
+    /// Width of a stored state: the observation, then any privileged columns (read by the
+    /// critics' `[s, a]` layer only).
+    pub state: usize,
     cfg: Itd3Config,
 }
 
@@ -154,7 +157,7 @@ impl Networks for LatentNets {
     }
 
     fn obs_dim(&self) -> usize {
-        self.actor.l0.inp
+        self.state
     }
 
     fn act_dim(&self) -> usize {
@@ -163,8 +166,13 @@ impl Networks for LatentNets {
 
     fn latents(&self, w: &Weights<'_>, rows: &Batch, t: &mut LatentTapes, err: &mut [f32]) {
         let (enc, pred) = (&self.ep.encoder, &self.ep.predictor);
-        enc.forward(w.latent, &rows.obs, &mut t.enc_s, Par::Seq);
-        enc.forward(w.latent, &rows.next_obs, &mut t.enc_next, Par::Seq);
+        enc.forward(w.latent, self.policy(&rows.obs), &mut t.enc_s, Par::Seq);
+        enc.forward(
+            w.latent,
+            self.policy(&rows.next_obs),
+            &mut t.enc_next,
+            Par::Seq,
+        );
         pred.forward(w.latent, &t.enc_s.z, &rows.act, &mut t.pred, Par::Seq);
         // e_i = Σ_j (ẑ[i, j] − z'[i, j])², column by column (the layout is (b, d))
         err.fill(0.0);
@@ -183,16 +191,12 @@ impl Networks for LatentNets {
         t: &mut LatentTapes,
         out: &mut [f32],
     ) {
+        let s = self.policy(next_obs);
         self.ep
             .encoder
-            .forward(w.latent, next_obs, &mut t.enc_target, Par::Seq);
-        self.actor.forward(
-            w.actor,
-            next_obs,
-            &t.enc_target.z,
-            &mut t.actor_target,
-            Par::Seq,
-        );
+            .forward(w.latent, s, &mut t.enc_target, Par::Seq);
+        self.actor
+            .forward(w.actor, s, &t.enc_target.z, &mut t.actor_target, Par::Seq);
         out.copy_from_slice(&t.actor_target.out);
     }
 
@@ -317,13 +321,20 @@ impl Networks for LatentNets {
         for (dz, &v) in t.dz.iter_mut().zip(&t.pred.dinput[..zd]) {
             *dz += v;
         }
-        enc.backward(latent, g, &rows.obs, &mut t.enc_s, &t.dz, Par::Seq);
+        enc.backward(
+            latent,
+            g,
+            self.policy(&rows.obs),
+            &mut t.enc_s,
+            &t.dz,
+            Par::Seq,
+        );
     }
 
     fn policy_value(&self, w: &Weights<'_>, obs: &[f32], t: &mut LatentTapes, q: &mut [f32]) {
         let zs = &t.enc_s.z;
         self.actor
-            .forward(w.actor, obs, zs, &mut t.actor_pi, Par::Seq);
+            .forward(w.actor, self.policy(obs), zs, &mut t.actor_pi, Par::Seq);
         self.ep
             .predictor
             .forward(w.latent, zs, &t.actor_pi.out, &mut t.pred_pi, Par::Seq);
@@ -370,17 +381,30 @@ impl Networks for LatentNets {
                 *o = x + y;
             }
         }
-        self.actor
-            .backward(w.actor, g, obs, &mut t.actor_pi, &t.da, c, Par::Seq);
+        self.actor.backward(
+            w.actor,
+            g,
+            self.policy(obs),
+            &mut t.actor_pi,
+            &t.da,
+            c,
+            Par::Seq,
+        );
     }
 
     fn act(&self, w: &Weights<'_>, obs: &[f32], t: &mut LatentTapes, action: &mut [f32]) {
-        self.ep
-            .encoder
-            .forward(w.latent, obs, &mut t.enc_s, Par::Seq);
+        let s = self.policy(obs);
+        self.ep.encoder.forward(w.latent, s, &mut t.enc_s, Par::Seq);
         self.actor
-            .forward(w.actor, obs, &t.enc_s.z, &mut t.actor_pi, Par::Seq);
+            .forward(w.actor, s, &t.enc_s.z, &mut t.actor_pi, Par::Seq);
         action.copy_from_slice(&t.actor_pi.out);
+    }
+}
+
+impl LatentNets {
+    /// The encoder's and actor's columns of a batch of stored states.
+    fn policy<'a>(&self, states: &'a [f32]) -> &'a [f32] {
+        policy_columns(states, self.actor.l0.inp, self.state)
     }
 }
 
@@ -390,12 +414,26 @@ pub type Itd3 = ActorCritic<LatentNets>;
 impl Itd3 {
     /// A freshly initialised learner on `threads` threads; `seed` fixes weights and noise.
     pub fn new(obs_dim: usize, act_dim: usize, cfg: Itd3Config, seed: u64, threads: usize) -> Self {
+        Self::with_privileged(obs_dim, 0, act_dim, cfg, seed, threads)
+    }
+
+    /// [`Itd3::new`] whose critics' `[s, a]` layer also reads `privileged` columns stored
+    /// after each observation's `obs_dim` (the encoder, predictor and actor never do).
+    pub fn with_privileged(
+        obs_dim: usize,
+        privileged: usize,
+        act_dim: usize,
+        cfg: Itd3Config,
+        seed: u64,
+        threads: usize,
+    ) -> Self {
         let (h, d) = (cfg.td3.hidden, cfg.latent);
         let mut rng = StdRng::seed_from_u64(crate::rl::seeds::stream(seed, Stream::Init, 0));
         let nets = LatentNets {
             ep: EncoderPredictor::new(obs_dim, act_dim, h, d),
             actor: LatentActor::new(obs_dim, act_dim, h, d),
-            critic: LatentCritic::new(obs_dim, act_dim, h, d),
+            critic: LatentCritic::new(obs_dim + privileged, act_dim, h, d),
+            state: obs_dim + privileged,
             cfg,
         };
         let mut ep = vec![0.0; nets.ep.params];
@@ -473,6 +511,44 @@ mod tests {
                 .for_each(|x| *x = rand::Rng::random_range(&mut rng, -1.0..1.0));
         }
         b
+    }
+
+    /// Privileged columns after the observation widen the critics' `[s, a]` layer only: the
+    /// latent networks and the actor keep the observation's width, their updates never read
+    /// the columns, and the action does not depend on them.
+    #[test]
+    fn privileged_columns_reach_only_the_critics() {
+        use crate::rl::agent::Policy;
+        let update = |tail: f32| {
+            let mut agent = Itd3::with_privileged(5, 3, 2, small(), 3, 1);
+            assert_eq!(agent.nets.critic.l0.inp, 5 + 3 + 2);
+            assert_eq!(agent.nets.actor.l0.inp, 5);
+            let mut rng = StdRng::seed_from_u64(7);
+            let mut b = Batch::new(12, 8, 2);
+            for v in [&mut b.obs, &mut b.act, &mut b.rew, &mut b.next_obs] {
+                v.iter_mut()
+                    .for_each(|x| *x = rand::Rng::random_range(&mut rng, -1.0..1.0));
+            }
+            // the privileged columns are the last 3 × 12 of each state buffer
+            b.obs[60..].fill(tail);
+            b.next_obs[60..].fill(-tail);
+            for _ in 0..4 {
+                agent.update(&b);
+            }
+            let (mut a0, mut a1) = ([0.0; 2], [0.0; 2]);
+            let state = |t: f32| [0.1, -0.4, 0.7, 0.2, -0.3, t, t, t];
+            agent.act(&state(-1.0), &mut a0);
+            agent.act(&state(1.0), &mut a1);
+            assert_eq!(a0, a1);
+            (
+                agent.encoder_predictor().to_vec(),
+                agent.critics[0].params.clone(),
+            )
+        };
+        let (a, b) = (update(0.5), update(-0.5));
+        // the latent networks' update never read the privileged columns; the critics' did
+        assert_eq!(a.0, b.0);
+        assert_ne!(a.1, b.1);
     }
 
     #[test]

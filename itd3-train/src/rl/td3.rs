@@ -8,7 +8,7 @@ use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 use crate::nn::{Mlp, MlpTape, OutputActivation, ParamLayout};
-use crate::rl::core::{ActorCritic, InitialParams, Networks, Weights};
+use crate::rl::core::{policy_columns, ActorCritic, InitialParams, Networks, Weights};
 use crate::rl::replay::Batch;
 use crate::rl::seeds::Stream;
 
@@ -44,6 +44,10 @@ pub struct Td3Config {
     /// [`crate::rl::core::ValueRange`]); 0: no clipping, as in the paper's TD3.
     #[serde(default)]
     pub value_clip_every: usize,
+    /// Gives the critics (never the actor) the environment's privileged features after the
+    /// observation (an asymmetric actor-critic; docs/design.md §3). Off: the paper's critics.
+    #[serde(default)]
+    pub privileged_critic: bool,
 }
 
 impl Default for Td3Config {
@@ -60,6 +64,7 @@ impl Default for Td3Config {
             batch_size: 256,
             saturation_penalty: 0.0,
             value_clip_every: 0,
+            privileged_critic: false,
         }
     }
 }
@@ -71,12 +76,15 @@ fn concat_columns(sa: &mut [f32], s: &[f32], a: &[f32]) {
     right[..a.len()].copy_from_slice(a);
 }
 
-/// TD3's networks: the actor `s → h → h → m` (tanh) and two critics `[s, a] → h → h → 1`.
+/// TD3's networks: the actor `s → h → h → m` (tanh) and two critics `[s, a] → h → h → 1`,
+/// where the critics' `s` may carry privileged columns after the actor's ([`policy_columns`]).
 pub struct PlainNets {
     /// The actor's shape.
     pub actor: Mlp,
     /// Each critic's shape.
     pub critic: Mlp,
+    /// Width of a stored state: the observation, then any privileged columns.
+    pub state: usize,
 }
 
 /// One shard's activations for [`PlainNets`].
@@ -108,7 +116,7 @@ impl Networks for PlainNets {
     fn whole(&self, _rows: usize) {}
 
     fn obs_dim(&self) -> usize {
-        self.actor.in_dim()
+        self.state
     }
 
     fn act_dim(&self) -> usize {
@@ -124,8 +132,8 @@ impl Networks for PlainNets {
         t: &mut PlainTapes,
         out: &mut [f32],
     ) {
-        self.actor
-            .forward(w.actor, next_obs, &mut t.actor, Par::Seq);
+        let s = policy_columns(next_obs, self.actor.in_dim(), self.state);
+        self.actor.forward(w.actor, s, &mut t.actor, Par::Seq);
         out.copy_from_slice(t.actor.output());
     }
 
@@ -178,7 +186,8 @@ impl Networks for PlainNets {
     fn latent_gradient(&self, _: &[f32], _: &Batch, _: &mut PlainTapes, _: &mut [f32]) {}
 
     fn policy_value(&self, w: &Weights<'_>, obs: &[f32], t: &mut PlainTapes, q: &mut [f32]) {
-        self.actor.forward(w.actor, obs, &mut t.actor, Par::Seq);
+        let s = policy_columns(obs, self.actor.in_dim(), self.state);
+        self.actor.forward(w.actor, s, &mut t.actor, Par::Seq);
         concat_columns(&mut t.sa, obs, t.actor.output());
         let tape = &mut t.critics[0];
         self.critic.forward(w.critics[0], &t.sa, tape, Par::Seq);
@@ -210,7 +219,7 @@ impl Networks for PlainNets {
         self.actor.backward_with_penalty(
             w.actor,
             Some(g),
-            obs,
+            policy_columns(obs, self.actor.in_dim(), self.state),
             &mut t.actor,
             da,
             c,
@@ -220,7 +229,8 @@ impl Networks for PlainNets {
     }
 
     fn act(&self, w: &Weights<'_>, obs: &[f32], t: &mut PlainTapes, action: &mut [f32]) {
-        self.actor.forward(w.actor, obs, &mut t.actor, Par::Seq);
+        let s = policy_columns(obs, self.actor.in_dim(), self.state);
+        self.actor.forward(w.actor, s, &mut t.actor, Par::Seq);
         action.copy_from_slice(t.actor.output());
     }
 }
@@ -232,6 +242,19 @@ impl Td3 {
     /// A freshly initialised learner; `seed` fixes initial weights and target noise; the batch
     /// is split across `threads` shards.
     pub fn new(obs_dim: usize, act_dim: usize, cfg: Td3Config, seed: u64, threads: usize) -> Self {
+        Self::with_privileged(obs_dim, 0, act_dim, cfg, seed, threads)
+    }
+
+    /// [`Td3::new`] whose critics also read `privileged` columns stored after each
+    /// observation's `obs_dim` (the actor never does).
+    pub fn with_privileged(
+        obs_dim: usize,
+        privileged: usize,
+        act_dim: usize,
+        cfg: Td3Config,
+        seed: u64,
+        threads: usize,
+    ) -> Self {
         let mut rng = StdRng::seed_from_u64(crate::rl::seeds::stream(seed, Stream::Init, 0));
         let h = cfg.hidden;
         let mut actor_layout = ParamLayout::new();
@@ -243,7 +266,7 @@ impl Td3 {
         let mut critic_layout = ParamLayout::new();
         let critic = Mlp::new(
             &mut critic_layout,
-            &[obs_dim + act_dim, h, h, 1],
+            &[obs_dim + privileged + act_dim, h, h, 1],
             OutputActivation::Identity,
         );
         let mut init = |net: &Mlp, n: usize| {
@@ -259,7 +282,12 @@ impl Td3 {
                 init(&critic, critic_layout.len()),
             ],
         };
-        ActorCritic::from_parts(PlainNets { actor, critic }, init, cfg, None, seed, threads)
+        let nets = PlainNets {
+            actor,
+            critic,
+            state: obs_dim + privileged,
+        };
+        ActorCritic::from_parts(nets, init, cfg, None, seed, threads)
     }
 
     /// The configuration.
@@ -282,7 +310,7 @@ impl Td3 {
 mod tests {
     use super::*;
     use crate::nn::gradcheck::{assert_gradients_close, numeric_gradient};
-    use crate::rl::agent::Agent;
+    use crate::rl::agent::{Agent, Policy};
 
     #[test]
     fn restore_refuses_a_second_critic_or_optimiser_of_another_size() {
@@ -507,6 +535,49 @@ mod tests {
 
         let (unclipped, _, _) = run(0);
         assert!(unclipped > 1e5, "{unclipped}");
+    }
+
+    /// A reward that is a function of a privileged column alone: critics that read it learn
+    /// it, critics without it cannot; the actor's action never depends on it.
+    #[test]
+    fn privileged_columns_reach_the_critics_and_never_the_actor() {
+        let cfg = Td3Config {
+            hidden: 32,
+            batch_size: 64,
+            gamma: 0.0,
+            critic_lr: 1e-3,
+            ..Td3Config::default()
+        };
+        let (b, n, m) = (64, 3, 2);
+        let final_loss = |privileged: usize| {
+            let mut agent = Td3::with_privileged(n, privileged, m, cfg, 2, 1);
+            assert_eq!(agent.critic_net().in_dim(), n + privileged + m);
+            assert_eq!(agent.actor_net().in_dim(), n);
+            let mut losses = Vec::new();
+            for k in 0..600 {
+                // a fresh batch each time: nothing to memorise
+                let mut batch = filled_batch(b, n + privileged, m, k);
+                let hidden = filled_batch(b, 1, m, 1000 + k).obs;
+                let column = if privileged > 0 {
+                    &batch.obs[n * b..(n + 1) * b]
+                } else {
+                    &hidden[..]
+                };
+                batch.rew = column.to_vec();
+                batch.terminal.fill(1.0);
+                losses.push(agent.update(&batch).critic_loss);
+            }
+            let state = |tail: f32| [0.3, -0.2, 0.5, tail];
+            let (mut a0, mut a1) = ([0.0; 2], [0.0; 2]);
+            agent.act(&state(-0.9)[..n + privileged], &mut a0);
+            agent.act(&state(0.9)[..n + privileged], &mut a1);
+            assert_eq!(a0, a1);
+            losses[500..].iter().sum::<f32>() / 100.0
+        };
+        // r ~ U(−1, 1) has variance 1/3
+        let (with, without) = (final_loss(1), final_loss(0));
+        assert!(with < 0.05, "with the privileged column: {with}");
+        assert!(without > 0.2, "without it: {without}");
     }
 
     #[test]

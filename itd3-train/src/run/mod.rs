@@ -20,7 +20,9 @@ use std::path::{Path, PathBuf};
 use itd3_core::{Encoding, ObsSpec, Preset};
 use serde::{Deserialize, Serialize};
 
-use crate::env::world::{GeneratorConfig, NavWorld, ProgressMetric, WorldConfig, WorldError};
+use crate::env::world::{
+    GeneratorConfig, NavWorld, ProgressMetric, WorldConfig, WorldError, PRIVILEGED_DIM,
+};
 use crate::nn::Linear;
 use crate::rl::agent::{Agent, Policy, UpdateStats};
 use crate::rl::core::AgentState;
@@ -292,6 +294,16 @@ impl RunConfig {
         Ok(())
     }
 
+    /// Width of the privileged tail the training world appends for the critics
+    /// (`agent.td3.privileged_critic`; 0 without it).
+    pub fn privileged_dim(&self) -> usize {
+        if self.agent.td3.privileged_critic {
+            PRIVILEGED_DIM
+        } else {
+            0
+        }
+    }
+
     /// The world training episodes are drawn from: [`Self::world`] with
     /// [`Self::train_generator`]'s rooms mixed in.
     pub fn training_world(&self) -> WorldConfig {
@@ -383,16 +395,19 @@ impl AnyAgent {
     /// A fresh agent for a configuration.
     pub fn new(cfg: &RunConfig, obs_dim: usize) -> Self {
         let seed = cfg.train.seed;
+        let privileged = cfg.privileged_dim();
         match cfg.algo {
-            Algo::Td3 => AnyAgent::Td3(Box::new(Td3::new(
+            Algo::Td3 => AnyAgent::Td3(Box::new(Td3::with_privileged(
                 obs_dim,
+                privileged,
                 2,
                 cfg.agent.td3,
                 seed,
                 cfg.threads,
             ))),
-            _ => AnyAgent::Itd3(Box::new(Itd3::new(
+            _ => AnyAgent::Itd3(Box::new(Itd3::with_privileged(
                 obs_dim,
+                privileged,
                 2,
                 cfg.agent,
                 seed,

@@ -27,6 +27,10 @@ pub struct GeneratorConfig {
     pub radius: [f32; 2],
     /// Largest number of chairs and tables (four thin legs each).
     pub furniture: usize,
+    /// Adds a fifth kind of room, drawn as often as each of the four others: offices off a
+    /// corridor, each a dead end with one doorway. Off by default, so the generated test set
+    /// (`--world generated`) stays the rooms it has always been.
+    pub dead_end_offices: bool,
 }
 
 impl Default for GeneratorConfig {
@@ -38,6 +42,7 @@ impl Default for GeneratorConfig {
             clutter: [0, 15],
             radius: [0.05, 0.4],
             furniture: 3,
+            dead_end_offices: false,
         }
     }
 }
@@ -121,11 +126,13 @@ impl GeneratorConfig {
             height: h,
         };
         let mut walls = room_walls(w, h);
-        match rng.random_range(0..4) {
+        let kinds = if self.dead_end_offices { 5 } else { 4 };
+        match rng.random_range(0..kinds) {
             0 => self.offices(rng, w, h, &mut walls),
             1 => self.corridor(rng, w, h, &mut walls),
             2 => shelves(rng, w, h, &mut walls),
-            _ => open_hall(rng, w, h, &mut walls),
+            3 => open_hall(rng, w, h, &mut walls),
+            _ => self.dead_end_offices(rng, w, h, &mut walls),
         }
         let mut fixed = Vec::new();
         for _ in 0..rng.random_range(0..=self.furniture) {
@@ -194,6 +201,42 @@ impl GeneratorConfig {
                 } else {
                     Segment::new([side, a], [side, b])
                 });
+            }
+        }
+    }
+
+    /// Offices off a corridor, as in an office building: a corridor 1.2–2 m wide along the
+    /// room's long side, wall to wall, and on each side of it offices 2.5–4.5 m wide, each
+    /// with one doorway onto the corridor and no other way out. Every office is reachable and
+    /// a dead end: a robot that enters the wrong one has to leave the way it came.
+    fn dead_end_offices(&self, rng: &mut StdRng, w: f32, h: f32, walls: &mut Vec<Segment>) {
+        let along_x = w >= h;
+        let (long, across) = if along_x { (w, h) } else { (h, w) };
+        let segment = |a: [f32; 2], b: [f32; 2]| {
+            if along_x {
+                Segment::new(a, b)
+            } else {
+                Segment::new([a[1], a[0]], [b[1], b[0]])
+            }
+        };
+        // Both sides at least 2 m deep (rooms are at least 6 m across).
+        let width = rng.random_range(1.2..=2.0f32);
+        let centre = rng
+            .random_range(2.0 + width / 2.0..=(across - 2.0 - width / 2.0).max(2.0 + width / 2.0));
+        for (side, outer) in [(centre - width / 2.0, 0.0), (centre + width / 2.0, across)] {
+            let mut at = 0.0;
+            while at < long {
+                let mut next = at + rng.random_range(2.5..=4.5f32);
+                if long - next < 2.5 {
+                    next = long;
+                }
+                for (a, b) in self.pieces_with_doors(rng, (at, next), 1) {
+                    walls.push(segment([a, side], [b, side]));
+                }
+                if next < long {
+                    walls.push(segment([next, side], [next, outer]));
+                }
+                at = next;
             }
         }
     }
@@ -346,6 +389,67 @@ mod tests {
             }
             assert!(a.obstacles.count <= 15);
             assert!(a.fixed.len() <= 12 && a.fixed.len() % 4 == 0);
+        }
+    }
+
+    /// A fingerprint of the walls, furniture and clutter rule of the rooms of seeds 0–99.
+    fn fingerprint(g: &GeneratorConfig) -> u64 {
+        let mut h = 0xcbf2_9ce4_8422_2325u64;
+        let mut mix = |v: u32| {
+            h ^= u64::from(v);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        };
+        for seed in 0..100 {
+            let l = g.generate(&mut StdRng::seed_from_u64(seed), 0.2);
+            mix(l.room.width.to_bits());
+            mix(l.room.height.to_bits());
+            for s in &l.walls {
+                [s.from.x, s.from.y, s.to.x, s.to.y]
+                    .iter()
+                    .for_each(|v| mix(v.to_bits()));
+            }
+            for c in &l.fixed {
+                [c.center.x, c.center.y, c.radius]
+                    .iter()
+                    .for_each(|v| mix(v.to_bits()));
+            }
+            mix(l.obstacles.count as u32);
+        }
+        h
+    }
+
+    /// The generated test set is `--world generated`'s test seeds: a change to the default
+    /// generator would silently change every figure measured on it. This pins its rooms.
+    #[test]
+    fn the_default_generator_draws_the_rooms_it_always_has() {
+        assert_eq!(
+            fingerprint(&GeneratorConfig::default()),
+            8_078_832_737_831_241_105
+        );
+    }
+
+    #[test]
+    fn dead_end_offices_leave_no_part_of_a_room_sealed_off() {
+        let g = GeneratorConfig {
+            dead_end_offices: true,
+            ..GeneratorConfig::default()
+        };
+        assert_ne!(fingerprint(&g), fingerprint(&GeneratorConfig::default()));
+        for seed in 0..200 {
+            let rng = &mut StdRng::seed_from_u64(seed);
+            let (w, h) = (rng.random_range(6.0..=14.0), rng.random_range(6.0..=14.0));
+            let mut walls = room_walls(w, h);
+            g.dead_end_offices(rng, w, h, &mut walls);
+            assert!(walls.len() >= 10, "seed {seed}: {} walls", walls.len());
+            let room = Room {
+                width: w,
+                height: h,
+            };
+            // The robot's disc (0.2 m) with the reachability check's margin.
+            let cells = super::super::FreeCells::new(&room, &walls, &[], 0.26);
+            let from = cells.first_free().expect("a room has free space");
+            let reached = super::super::ReachGrid::from_cells(&cells, from).reached_cells();
+            assert_eq!(reached, cells.count(), "seed {seed}: an office sealed off");
         }
     }
 

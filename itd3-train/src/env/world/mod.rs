@@ -39,6 +39,9 @@ const POINT_TRIES: usize = 1000;
 /// half the grid's 0.1 m cell, see [`ReachGrid::flood`]).
 const REACH_MARGIN: f32 = 0.06;
 
+/// Width of the privileged tail [`NavWorld::with_privileged`] appends to the observation.
+pub const PRIVILEGED_DIM: usize = 3;
+
 /// Unicycle kinematics integrated exactly over `dt` (an arc for `ω ≠ 0`).
 pub fn integrate(pose: Pose2, linear: f32, angular: f32, dt: f32) -> Pose2 {
     let th = pose.heading;
@@ -82,6 +85,8 @@ pub struct NavWorld {
     /// Seed of the episode in progress: its layout, and (with `steps`) its sensor noise.
     episode_seed: u64,
     rng: StdRng,
+    /// Appends the privileged tail to every observation ([`NavWorld::with_privileged`]).
+    privileged: bool,
 }
 
 /// What [`NavWorld::save_episode`] keeps: the seed regenerates the layout; the rest is the
@@ -118,6 +123,7 @@ impl NavWorld {
             steps: 0,
             episode_seed: 0,
             rng: StdRng::seed_from_u64(0),
+            privileged: false,
             config,
         })
     }
@@ -125,6 +131,18 @@ impl NavWorld {
     /// The built-in default world.
     pub fn default_world() -> Self {
         Self::new(WorldConfig::default()).expect("the default world is valid")
+    }
+
+    /// This world with (`on`) or without a privileged tail of [`PRIVILEGED_DIM`] features
+    /// after the robot's observation, for a privileged critic (docs/design.md §3): the
+    /// free-path distance to the goal (over the goal-distance scale, clipped to 1) and the
+    /// cosine and sine, in the robot's frame, of the direction in which that distance falls
+    /// fastest. What a map would tell; a robot has no such thing, so the policy never sees
+    /// them. Without a free-path field (the straight-line progress reward) they are the
+    /// straight-line distance and bearing.
+    pub fn with_privileged(mut self, on: bool) -> Self {
+        self.privileged = on;
+        self
     }
 
     /// The configuration.
@@ -303,9 +321,46 @@ impl NavWorld {
                 }
             }
         }
+        let n = self.obs_spec.obs_dim();
         self.obs_spec
-            .observe(&self.scan(), &self.pose, self.goal, self.prev_action, obs)
+            .observe(
+                &self.scan(),
+                &self.pose,
+                self.goal,
+                self.prev_action,
+                &mut obs[..n],
+            )
             .expect("observation buffer has obs_dim floats");
+        if self.privileged {
+            let tail = self.privileged_features();
+            obs[n..n + PRIVILEGED_DIM].copy_from_slice(&tail);
+        }
+    }
+
+    /// The privileged tail ([`NavWorld::with_privileged`]): the free-path distance, and the
+    /// direction of steepest descent of the free-path field by central differences 0.1 m
+    /// apart (the grid's cell), in the robot's frame. Where the field is unknown or flat, the
+    /// straight line stands in for it.
+    fn privileged_features(&self) -> [f32; PRIVILEGED_DIM] {
+        let p = self.pose.position;
+        let straight = self.goal - p;
+        let distance = self.progress_distance().unwrap_or(straight.norm());
+        let descent = self.field.as_ref().and_then(|f| {
+            let h = 0.05;
+            let d = |dx: f32, dy: f32| f.distance(p + Vector2::new(dx, dy));
+            let gx = d(h, 0.0)? - d(-h, 0.0)?;
+            let gy = d(0.0, h)? - d(0.0, -h)?;
+            let g = Vector2::new(-gx, -gy);
+            (g.norm() > 1e-6).then(|| g / g.norm())
+        });
+        let dir = descent.unwrap_or_else(|| straight / straight.norm().max(1e-6));
+        let (s, c) = self.pose.heading.sin_cos();
+        let scale = self.obs_spec.goal_distance_scale;
+        [
+            (distance / scale).min(1.0),
+            dir.x * c + dir.y * s,
+            -dir.x * s + dir.y * c,
+        ]
     }
 
     fn sample_in(rng: &mut StdRng, region: &Region) -> Point2<f32> {
@@ -393,7 +448,7 @@ impl NavWorld {
 
 impl Env for NavWorld {
     fn obs_dim(&self) -> usize {
-        self.obs_spec.obs_dim()
+        self.obs_spec.obs_dim() + if self.privileged { PRIVILEGED_DIM } else { 0 }
     }
 
     fn act_dim(&self) -> usize {

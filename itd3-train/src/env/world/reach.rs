@@ -107,6 +107,19 @@ impl FreeCells {
     }
 }
 
+impl FreeCells {
+    /// Number of free cells.
+    pub fn count(&self) -> usize {
+        self.free.iter().filter(|f| **f).count()
+    }
+
+    /// The centre of some free cell, if any.
+    pub fn first_free(&self) -> Option<Point2<f32>> {
+        let k = self.free.iter().position(|f| *f)?;
+        Some(centre(k % self.nx, k / self.nx))
+    }
+}
+
 /// The length of the shortest free path from every cell centre to one point (m): `+∞` for the
 /// cells that cannot reach it. Paths run through free cells ([`FreeCells`]).
 #[derive(Clone, Debug)]

@@ -488,3 +488,38 @@ fn geodesic_progress_pays_for_the_way_round_a_wall() {
         "{geodesic:?}"
     );
 }
+
+/// The privileged tail: behind a wall, the free-path direction points to the doorway while the
+/// observation's straight-line bearing points at the wall; the robot's own features are the
+/// same with the tail as without it.
+#[test]
+fn the_privileged_tail_points_round_the_wall_and_leaves_the_observation_alone() {
+    let mut c = empty_room();
+    // a wall across the room at x = 5, with a doorway at its top (y from 8.5 to 10)
+    c.walls.push(Segment::new([5.0, 0.0], [5.0, 8.5]));
+    c.reward.progress_metric = ProgressMetric::Geodesic;
+    let (pose, goal) = (Pose2::new(3.0, 3.0, 0.0), Point2::new(7.0, 3.0));
+    let mut plain = NavWorld::new(c.clone()).unwrap();
+    let mut with = NavWorld::new(c).unwrap().with_privileged(true);
+    let (mut a, mut b) = (buf(&plain), buf(&with));
+    assert_eq!(b.len(), a.len() + PRIVILEGED_DIM);
+    plain.set_scene(pose, goal, &mut a);
+    with.set_scene(pose, goal, &mut b);
+    let n = a.len();
+    assert_eq!(a[..], b[..n]);
+    // straight ahead (east) is the goal's bearing: cos 1, sin 0
+    assert!(
+        (a[n - 4] - 1.0).abs() < 1e-6 && a[n - 3].abs() < 1e-6,
+        "{a:?}"
+    );
+    let [distance, cos, sin] = [b[n], b[n + 1], b[n + 2]];
+    // the way round: up to the doorway (about 5.9 m), then down to the goal (about 6.2 m)
+    let scale = with.obs_spec().goal_distance_scale;
+    assert!((10.0..13.5).contains(&(distance * scale)), "{distance}");
+    // toward the doorway at (5, 9.25): up and to the right, mostly up
+    assert!(sin > 0.85 && cos > 0.0 && cos < 0.5, "cos {cos}, sin {sin}");
+    assert!((cos * cos + sin * sin - 1.0).abs() < 1e-4);
+    // turned to face north, the same direction is straight ahead, a little to the right
+    with.set_scene(Pose2::new(3.0, 3.0, FRAC_PI_2), goal, &mut b);
+    assert!(b[n + 1] > 0.85 && b[n + 2] < 0.0, "{:?}", &b[n..]);
+}
