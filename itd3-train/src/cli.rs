@@ -328,6 +328,9 @@ struct CompareArgs {
     /// during training (0.1 as in TD3 and the paper; the README measures 0.2).
     #[arg(long, default_value_t = DEFAULT_EXPLORATION_NOISE)]
     exploration_noise: f32,
+    /// Train every run with a privileged critic (as `train --privileged-critic`).
+    #[arg(long)]
+    privileged_critic: bool,
     /// Name of the README section to write (default: WORLD-PRESET, with `-share<S>` for a
     /// non-default training mix).
     #[arg(long, requires = "readme")]
@@ -961,6 +964,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         progress_metric: args.progress_metric,
         value_clip_every: args.value_clip_every,
         exploration_noise: args.exploration_noise,
+        privileged_critic: args.privileged_critic,
         out: Some(out.clone()),
         quiet: true,
         ..TrainArgs::default()
@@ -1036,6 +1040,7 @@ fn section_label(
     metric: ProgressMetric,
     clip_every: usize,
     noise: f32,
+    privileged: bool,
 ) -> String {
     let mut label = format!("{world}-{preset}");
     if share != DEFAULT_GENERATED_SHARE {
@@ -1049,6 +1054,9 @@ fn section_label(
     }
     if noise != DEFAULT_EXPLORATION_NOISE {
         label += &format!("-noise{noise}");
+    }
+    if privileged {
+        label += "-privileged";
     }
     label
 }
@@ -1127,6 +1135,7 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
                 args.progress_metric,
                 args.value_clip_every,
                 args.exploration_noise,
+                args.privileged_critic,
             )
         });
         let rel = format!("docs/results/{label}-success.png");
@@ -1338,6 +1347,37 @@ mod tests {
         assert!(!out.exists(), "nothing written");
     }
 
+    /// `--privileged-critic` reaches the run's configuration, and a run with it is labelled
+    /// apart in a comparison.
+    #[test]
+    fn privileged_critic_is_passed_on_and_labelled() {
+        let parse = |cmd: &[&str]| Cli::try_parse_from(cmd).expect("parses").command;
+        let Some(Command::Train(t)) = parse(&["itd3-train", "train", "--privileged-critic"]) else {
+            panic!("not a train command");
+        };
+        assert!(run_config(&t).unwrap().agent.td3.privileged_critic);
+        assert!(
+            !run_config(&TrainArgs::default())
+                .unwrap()
+                .agent
+                .td3
+                .privileged_critic
+        );
+        let label = |p| {
+            section_label(
+                "office",
+                "compact",
+                0.5,
+                ProgressMetric::Geodesic,
+                0,
+                0.1,
+                p,
+            )
+        };
+        assert_eq!(label(true), "office-compact-privileged");
+        assert_eq!(label(false), "office-compact");
+    }
+
     /// A directory holding a run of another recipe is refused, not reported as this
     /// comparison's run; a run of the same recipe passes the check.
     #[test]
@@ -1386,6 +1426,7 @@ mod tests {
         assert_eq!(c.progress_metric, t.progress_metric);
         assert_eq!(c.value_clip_every, t.value_clip_every);
         assert_eq!(c.exploration_noise, t.exploration_noise);
+        assert_eq!(c.privileged_critic, t.privileged_critic);
     }
 
     /// `eval --world all` tests on the default world, the generated test set and every example
