@@ -51,8 +51,18 @@ impl Batch {
 
 impl Batch {
     /// Copies rows `start..start + dst.rows` of this batch into `dst` (a shard).
+    ///
+    /// # Panics
+    /// If the two batches' states or actions differ in width: a replay buffer filled by a
+    /// world with a privileged tail and an agent built without one (or the other way round)
+    /// is a programming error, not something to truncate or pad silently.
     pub fn copy_rows_into(&self, start: usize, dst: &mut Batch) {
         let (rows, part) = (self.rows, dst.rows);
+        assert_eq!(
+            (self.obs.len() / rows.max(1), self.act.len() / rows.max(1)),
+            (dst.obs.len() / part.max(1), dst.act.len() / part.max(1)),
+            "state and action widths of a batch and its shard"
+        );
         let copy = |src: &[f32], out: &mut [f32]| {
             for (scol, dcol) in src.chunks_exact(rows).zip(out.chunks_exact_mut(part)) {
                 dcol.copy_from_slice(&scol[start..start + part]);
@@ -207,5 +217,13 @@ mod tests {
         let mut again = Batch::new(16, 3, 2);
         rb.sample(&mut StdRng::seed_from_u64(0), &mut again);
         assert_eq!(batch.rew, again.rew);
+    }
+
+    #[test]
+    #[should_panic(expected = "state and action widths")]
+    fn a_shard_of_another_state_width_is_refused() {
+        // a world with a privileged tail (8 columns) feeding an agent built without it (5)
+        let whole = Batch::new(4, 8, 2);
+        whole.copy_rows_into(0, &mut Batch::new(2, 5, 2));
     }
 }
