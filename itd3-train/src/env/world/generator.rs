@@ -1,7 +1,8 @@
 //! Procedural rooms (docs/design.md §1): every episode a new room of the kinds users build —
 //! offices joined by doorways, a corridor with rooms off it, warehouse shelving rows, an open
-//! hall with free-standing walls — furnished with chairs and tables (thin legs) and 0–15
-//! obstacles of 5–40 cm, all drawn from the episode's seed.
+//! hall with free-standing walls, and on request offices that are dead ends off a corridor —
+//! furnished with chairs and tables (thin legs) and 0–15 obstacles of 5–40 cm, all drawn from
+//! the episode's seed.
 
 use rand::rngs::StdRng;
 use rand::Rng;
