@@ -243,7 +243,9 @@ pub fn fast_exp_f32(x: f32) -> f32 {
     scale * p
 }
 
-/// A column-major `(rows, cols)` view of a flat slice.
+/// A column-major `(rows, cols)` view of the first `rows × cols` floats of a flat slice: of a
+/// wider column-major matrix, its first `cols` columns (the actor reads a stored state's
+/// observation this way, without its privileged columns).
 #[inline]
 pub fn view<T: Real>(x: &[T], rows: usize, cols: usize) -> MatRef<'_, T> {
     MatRef::from_column_major_slice(&x[..rows * cols], rows, cols)

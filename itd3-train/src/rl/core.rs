@@ -42,13 +42,6 @@ use crate::rl::td3::Td3Config;
 /// Floor of the intrinsic reward's normaliser `M₀` and of its denominator.
 pub const INTRINSIC_EPS: f32 = 1e-8;
 
-/// The actor's columns of a batch of stored states `(B, state)`: the first `obs` of each
-/// row's `state`, which are a prefix of the buffer since batches are stored column by column.
-/// The columns after them are privileged, for the critics only (docs/design.md §3).
-pub fn policy_columns(states: &[f32], obs: usize, state: usize) -> &[f32] {
-    &states[..states.len() / state.max(1) * obs]
-}
-
 /// A network's parameters, target copy and optimiser, in one flat layout (gradients live in
 /// the batch shards, in the same layout).
 #[derive(Clone, Debug, Serialize, Deserialize)]

@@ -19,7 +19,7 @@ use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 use crate::nn::{mean_bandwidth, mmd2_backward, mmd2_forward, Linear, MmdTape};
-use crate::rl::core::{policy_columns, ActorCritic, Curiosity, InitialParams, Networks, Weights};
+use crate::rl::core::{ActorCritic, Curiosity, InitialParams, Networks, Weights};
 use crate::rl::latent::{
     ActorTape, CriticTape, EncoderPredictor, EncoderTape, LatentActor, LatentCritic, PredictorTape,
 };
@@ -81,8 +81,10 @@ pub struct LatentNets {
     pub actor: LatentActor,
     /// Layout of each critic.
     pub critic: LatentCritic,
-    /// Width of a stored state: the observation, then any privileged columns (read by the
-    /// critics' `[s, a]` layer only).
+    /// Width of a stored state: the observation, then any privileged columns, read by the
+    /// critics' `[s, a]` layer only. The encoder and actor are handed whole states and read
+    /// only the observation: a layer views the first `rows × inp` floats of its input
+    /// ([`crate::nn::view`]), and in a column-major batch those are the first `inp` columns.
     pub state: usize,
     cfg: Itd3Config,
 }
@@ -166,13 +168,8 @@ impl Networks for LatentNets {
 
     fn latents(&self, w: &Weights<'_>, rows: &Batch, t: &mut LatentTapes, err: &mut [f32]) {
         let (enc, pred) = (&self.ep.encoder, &self.ep.predictor);
-        enc.forward(w.latent, self.policy(&rows.obs), &mut t.enc_s, Par::Seq);
-        enc.forward(
-            w.latent,
-            self.policy(&rows.next_obs),
-            &mut t.enc_next,
-            Par::Seq,
-        );
+        enc.forward(w.latent, &rows.obs, &mut t.enc_s, Par::Seq);
+        enc.forward(w.latent, &rows.next_obs, &mut t.enc_next, Par::Seq);
         pred.forward(w.latent, &t.enc_s.z, &rows.act, &mut t.pred, Par::Seq);
         // e_i = Σ_j (ẑ[i, j] − z'[i, j])², column by column (the layout is (b, d))
         err.fill(0.0);
@@ -191,12 +188,16 @@ impl Networks for LatentNets {
         t: &mut LatentTapes,
         out: &mut [f32],
     ) {
-        let s = self.policy(next_obs);
         self.ep
             .encoder
-            .forward(w.latent, s, &mut t.enc_target, Par::Seq);
-        self.actor
-            .forward(w.actor, s, &t.enc_target.z, &mut t.actor_target, Par::Seq);
+            .forward(w.latent, next_obs, &mut t.enc_target, Par::Seq);
+        self.actor.forward(
+            w.actor,
+            next_obs,
+            &t.enc_target.z,
+            &mut t.actor_target,
+            Par::Seq,
+        );
         out.copy_from_slice(&t.actor_target.out);
     }
 
@@ -321,20 +322,13 @@ impl Networks for LatentNets {
         for (dz, &v) in t.dz.iter_mut().zip(&t.pred.dinput[..zd]) {
             *dz += v;
         }
-        enc.backward(
-            latent,
-            g,
-            self.policy(&rows.obs),
-            &mut t.enc_s,
-            &t.dz,
-            Par::Seq,
-        );
+        enc.backward(latent, g, &rows.obs, &mut t.enc_s, &t.dz, Par::Seq);
     }
 
     fn policy_value(&self, w: &Weights<'_>, obs: &[f32], t: &mut LatentTapes, q: &mut [f32]) {
         let zs = &t.enc_s.z;
         self.actor
-            .forward(w.actor, self.policy(obs), zs, &mut t.actor_pi, Par::Seq);
+            .forward(w.actor, obs, zs, &mut t.actor_pi, Par::Seq);
         self.ep
             .predictor
             .forward(w.latent, zs, &t.actor_pi.out, &mut t.pred_pi, Par::Seq);
@@ -381,30 +375,17 @@ impl Networks for LatentNets {
                 *o = x + y;
             }
         }
-        self.actor.backward(
-            w.actor,
-            g,
-            self.policy(obs),
-            &mut t.actor_pi,
-            &t.da,
-            c,
-            Par::Seq,
-        );
+        self.actor
+            .backward(w.actor, g, obs, &mut t.actor_pi, &t.da, c, Par::Seq);
     }
 
     fn act(&self, w: &Weights<'_>, obs: &[f32], t: &mut LatentTapes, action: &mut [f32]) {
-        let s = self.policy(obs);
-        self.ep.encoder.forward(w.latent, s, &mut t.enc_s, Par::Seq);
+        self.ep
+            .encoder
+            .forward(w.latent, obs, &mut t.enc_s, Par::Seq);
         self.actor
-            .forward(w.actor, s, &t.enc_s.z, &mut t.actor_pi, Par::Seq);
+            .forward(w.actor, obs, &t.enc_s.z, &mut t.actor_pi, Par::Seq);
         action.copy_from_slice(&t.actor_pi.out);
-    }
-}
-
-impl LatentNets {
-    /// The encoder's and actor's columns of a batch of stored states.
-    fn policy<'a>(&self, states: &'a [f32]) -> &'a [f32] {
-        policy_columns(states, self.actor.l0.inp, self.state)
     }
 }
 

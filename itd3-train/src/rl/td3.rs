@@ -8,7 +8,7 @@ use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
 use crate::nn::{Mlp, MlpTape, OutputActivation, ParamLayout};
-use crate::rl::core::{policy_columns, ActorCritic, InitialParams, Networks, Weights};
+use crate::rl::core::{ActorCritic, InitialParams, Networks, Weights};
 use crate::rl::replay::Batch;
 use crate::rl::seeds::Stream;
 
@@ -77,13 +77,16 @@ fn concat_columns(sa: &mut [f32], s: &[f32], a: &[f32]) {
 }
 
 /// TD3's networks: the actor `s → h → h → m` (tanh) and two critics `[s, a] → h → h → 1`,
-/// where the critics' `s` may carry privileged columns after the actor's ([`policy_columns`]).
+/// where the critics' `s` may carry privileged columns after the actor's.
 pub struct PlainNets {
     /// The actor's shape.
     pub actor: Mlp,
     /// Each critic's shape.
     pub critic: Mlp,
-    /// Width of a stored state: the observation, then any privileged columns.
+    /// Width of a stored state: the observation, then any privileged columns. The actor is
+    /// handed whole states and reads only the observation: a layer views the first
+    /// `rows × inp` floats of its input ([`crate::nn::view`]), and in a column-major batch
+    /// those are the first `inp` columns.
     pub state: usize,
 }
 
@@ -132,8 +135,8 @@ impl Networks for PlainNets {
         t: &mut PlainTapes,
         out: &mut [f32],
     ) {
-        let s = policy_columns(next_obs, self.actor.in_dim(), self.state);
-        self.actor.forward(w.actor, s, &mut t.actor, Par::Seq);
+        self.actor
+            .forward(w.actor, next_obs, &mut t.actor, Par::Seq);
         out.copy_from_slice(t.actor.output());
     }
 
@@ -186,8 +189,7 @@ impl Networks for PlainNets {
     fn latent_gradient(&self, _: &[f32], _: &Batch, _: &mut PlainTapes, _: &mut [f32]) {}
 
     fn policy_value(&self, w: &Weights<'_>, obs: &[f32], t: &mut PlainTapes, q: &mut [f32]) {
-        let s = policy_columns(obs, self.actor.in_dim(), self.state);
-        self.actor.forward(w.actor, s, &mut t.actor, Par::Seq);
+        self.actor.forward(w.actor, obs, &mut t.actor, Par::Seq);
         concat_columns(&mut t.sa, obs, t.actor.output());
         let tape = &mut t.critics[0];
         self.critic.forward(w.critics[0], &t.sa, tape, Par::Seq);
@@ -219,7 +221,7 @@ impl Networks for PlainNets {
         self.actor.backward_with_penalty(
             w.actor,
             Some(g),
-            policy_columns(obs, self.actor.in_dim(), self.state),
+            obs,
             &mut t.actor,
             da,
             c,
@@ -229,8 +231,7 @@ impl Networks for PlainNets {
     }
 
     fn act(&self, w: &Weights<'_>, obs: &[f32], t: &mut PlainTapes, action: &mut [f32]) {
-        let s = policy_columns(obs, self.actor.in_dim(), self.state);
-        self.actor.forward(w.actor, s, &mut t.actor, Par::Seq);
+        self.actor.forward(w.actor, obs, &mut t.actor, Par::Seq);
         action.copy_from_slice(t.actor.output());
     }
 }

@@ -105,9 +105,7 @@ impl FreeCells {
         }
         Self { nx, ny, free }
     }
-}
 
-impl FreeCells {
     /// Number of free cells.
     pub fn count(&self) -> usize {
         self.free.iter().filter(|f| **f).count()
