@@ -143,6 +143,16 @@ pub struct RewardConfig {
     /// How `d` is measured; default `straight`.
     #[serde(default)]
     pub progress_metric: ProgressMetric,
+    /// With `geodesic` progress: the width (m) of a band beside walls and obstacles, beyond
+    /// the reachability grid's clearance, in which a metre of the free path costs more, so
+    /// that `d` is the length of the path that gives corners and posts a wide berth. Default
+    /// 0: the plain free path.
+    #[serde(default)]
+    pub clearance_band: f32,
+    /// With `clearance_band > 0`: the extra cost of a metre of path at the band's inner edge,
+    /// falling linearly to none at its outer edge (default 0).
+    #[serde(default)]
+    pub clearance_cost: f32,
 }
 
 /// A whole world: room, walls, obstacle rules, start and goal regions, robot, sensor, episode
@@ -302,6 +312,8 @@ impl Default for WorldConfig {
                 turn: 0.05,
                 step: 0.1,
                 progress_metric: ProgressMetric::Straight,
+                clearance_band: 0.0,
+                clearance_cost: 0.0,
             },
             generator: None,
         }
@@ -525,6 +537,8 @@ impl WorldConfig {
                 return Err(invalid(field, format!("must be finite, got {v}")));
             }
         }
+        check("reward.clearance_band", r.clearance_band, 0.0, true)?;
+        check("reward.clearance_cost", r.clearance_cost, 0.0, true)?;
         if let Some(g) = &self.generator {
             g.validate()?;
         }

@@ -13,7 +13,7 @@ pub use config::{
 };
 pub use generator::{GeneratorConfig, Layout};
 pub use lidar::Lidar;
-pub use reach::{DistanceField, FreeCells, ReachGrid};
+pub use reach::{ClearanceCost, DistanceField, FreeCells, ReachGrid};
 pub use shapes::{Circle, Segment};
 
 use std::f32::consts::PI;
@@ -238,7 +238,14 @@ impl NavWorld {
     fn measure_from_start(&mut self, cells: Option<FreeCells>) {
         self.field = (self.config.reward.progress_metric == ProgressMetric::Geodesic).then(|| {
             let cells = cells.unwrap_or_else(|| self.free_cells());
-            DistanceField::new(&cells, self.goal)
+            let rw = &self.config.reward;
+            let cost = ClearanceCost {
+                need: self.config.robot.radius + REACH_MARGIN,
+                band: rw.clearance_band,
+                extra: rw.clearance_cost,
+            };
+            let per_cell = cost.per_cell(&cells, &self.layout.walls, &self.obstacles);
+            DistanceField::weighted(&cells, self.goal, &per_cell)
         });
         self.prev_distance = self.progress_distance().unwrap_or(0.0);
     }

@@ -81,28 +81,11 @@ impl FreeCells {
         let nx = ((room.width / CELL).ceil() as usize).max(1);
         let ny = ((room.height / CELL).ceil() as usize).max(1);
         let mut free = vec![true; nx * ny];
-        let mut block = |lo: Point2<f32>, hi: Point2<f32>, dist: &dyn Fn(Point2<f32>) -> f32| {
-            let cell = |v: f32, n: usize| ((v / CELL - 0.5).floor().max(0.0) as usize).min(n);
-            let (i0, j0) = (cell(lo.x - need, nx), cell(lo.y - need, ny));
-            let (i1, j1) = (cell(hi.x + need + CELL, nx), cell(hi.y + need + CELL, ny));
-            for j in j0..j1.min(ny) {
-                for i in i0..i1.min(nx) {
-                    let k = j * nx + i;
-                    if free[k] && dist(centre(i, j)) <= need {
-                        free[k] = false;
-                    }
-                }
+        for_cells_near(nx, ny, walls, circles, need, |k, p, dist| {
+            if free[k] && dist(p) <= need {
+                free[k] = false;
             }
-        };
-        for w in walls {
-            let lo = Point2::new(w.from.x.min(w.to.x), w.from.y.min(w.to.y));
-            let hi = Point2::new(w.from.x.max(w.to.x), w.from.y.max(w.to.y));
-            block(lo, hi, &|p| w.distance_to(p));
-        }
-        for c in circles {
-            let r = Vector2::new(c.radius, c.radius);
-            block(c.center - r, c.center + r, &|p| c.distance_to(p));
-        }
+        });
         Self { nx, ny, free }
     }
 
@@ -118,6 +101,49 @@ impl FreeCells {
     }
 }
 
+/// What a metre of free path costs near walls and obstacles (docs/design.md §1): 1 where a
+/// cell's centre has `need + band` or more of clearance, rising linearly to `1 + extra` at
+/// the grid's own clearance `need`. A [`DistanceField`] over these costs is the length of the
+/// path that keeps its distance from corners and posts, not the one that grazes them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClearanceCost {
+    /// The clearance every free cell has (m): the reachability grid's `need`.
+    pub need: f32,
+    /// Width of the band beyond `need` in which a metre costs more (m); 0 turns it off.
+    pub band: f32,
+    /// The extra cost per metre at the band's inner edge.
+    pub extra: f32,
+}
+
+impl ClearanceCost {
+    /// True if every metre costs 1 (the plain free path).
+    pub fn is_flat(&self) -> bool {
+        !(self.band > 0.0 && self.extra > 0.0)
+    }
+
+    /// The cost per metre of every cell of `cells` (blocked cells too, which no path uses):
+    /// each shape lowers the clearance of the cells in its bounding box, grown by
+    /// `need + band`, as in [`FreeCells::new`].
+    pub fn per_cell(&self, cells: &FreeCells, walls: &[Segment], circles: &[Circle]) -> Vec<f32> {
+        let (nx, ny) = (cells.nx, cells.ny);
+        if self.is_flat() {
+            return vec![1.0; nx * ny];
+        }
+        let reach = self.need + self.band;
+        let mut clear = vec![reach; nx * ny];
+        for_cells_near(nx, ny, walls, circles, reach, |k, p, dist| {
+            clear[k] = clear[k].min(dist(p));
+        });
+        clear
+            .into_iter()
+            .map(|c| {
+                let depth = ((reach - c) / self.band).clamp(0.0, 1.0);
+                1.0 + self.extra * depth
+            })
+            .collect()
+    }
+}
+
 /// The length of the shortest free path from every cell centre to one point (m): `+∞` for the
 /// cells that cannot reach it. Paths run through free cells ([`FreeCells`]).
 #[derive(Clone, Debug)]
@@ -125,6 +151,8 @@ pub struct DistanceField {
     nx: usize,
     ny: usize,
     dist: Vec<f32>,
+    /// Cost per metre of each cell (1 for the plain free path).
+    cost: Vec<f32>,
 }
 
 impl DistanceField {
@@ -135,6 +163,14 @@ impl DistanceField {
     /// 8-neighbour graph overstates diagonal ones by up to 41 % or 8 %. The march starts from the free cells of the 3 × 3
     /// block around `to`, each at its straight-line distance from `to`.
     pub fn new(cells: &FreeCells, to: Point2<f32>) -> Self {
+        Self::weighted(cells, to, &vec![1.0; cells.nx * cells.ny])
+    }
+
+    /// The march of [`DistanceField::new`] with a cost per metre for every cell
+    /// ([`ClearanceCost::per_cell`]): each update solves `|∇D| = cost` (`CELL · cost` in place
+    /// of `CELL`), and [`DistanceField::distance`]'s last straight stretch costs its cell's
+    /// cost per metre. With every cost 1 it is [`DistanceField::new`], bit for bit.
+    pub fn weighted(cells: &FreeCells, to: Point2<f32>, cost: &[f32]) -> Self {
         use std::cmp::Reverse;
         use std::collections::BinaryHeap;
         let (nx, ny) = (cells.nx, cells.ny);
@@ -144,7 +180,7 @@ impl DistanceField {
         let mut heap = BinaryHeap::new();
         for k in neighbourhood(nx, ny, to, 1) {
             if cells.free[k] {
-                let d = (centre(k % nx, k / nx) - to).norm();
+                let d = cost[k] * (centre(k % nx, k / nx) - to).norm();
                 dist[k] = d;
                 heap.push(Reverse((d.to_bits(), k)));
             }
@@ -159,14 +195,15 @@ impl DistanceField {
                 if !cells.free[t] || done[t] {
                     continue;
                 }
-                let d = eikonal(&dist, nx, ny, t);
+                let d = eikonal(&dist, nx, ny, t, CELL * cost[t]);
                 if d < dist[t] {
                     dist[t] = d;
                     heap.push(Reverse((d.to_bits(), t)));
                 }
             }
         }
-        Self { nx, ny, dist }
+        let cost = cost.to_vec();
+        Self { nx, ny, dist, cost }
     }
 
     /// The free-space distance from `p` to the field's point: the least, over the cells of
@@ -180,7 +217,9 @@ impl DistanceField {
         (2..=3).find_map(|reach| {
             let best = neighbourhood(self.nx, self.ny, p, reach)
                 .filter(|&k| self.dist[k].is_finite())
-                .map(|k| self.dist[k] + (centre(k % self.nx, k / self.nx) - p).norm())
+                .map(|k| {
+                    self.dist[k] + self.cost[k] * (centre(k % self.nx, k / self.nx) - p).norm()
+                })
                 .fold(f32::INFINITY, f32::min);
             best.is_finite().then_some(best)
         })
@@ -208,18 +247,19 @@ fn neighbourhood(
     rows.flat_map(move |j| (i0..=i1).map(move |i| j * nx + i))
 }
 
-/// The upwind update of cell `k`: `D` with `(D − a)² + (D − b)² = CELL²` from the nearest
-/// neighbour along x (`a`) and along y (`b`), or `min(a, b) + CELL` when only one of them is
-/// near enough to matter.
-fn eikonal(dist: &[f32], nx: usize, ny: usize, k: usize) -> f32 {
+/// The upwind update of cell `k`: `D` with `(D − a)² + (D − b)² = h²` from the nearest
+/// neighbour along x (`a`) and along y (`b`), or `min(a, b) + h` when only one of them is
+/// near enough to matter; `h` is the cost of crossing the cell (`CELL` times its cost per
+/// metre).
+fn eikonal(dist: &[f32], nx: usize, ny: usize, k: usize, h: f32) -> f32 {
     let [left, right, below, above] = sides(nx, ny, k);
     let at = |t: Option<usize>| t.map_or(f32::INFINITY, |t| dist[t]);
     let (a, b) = (at(left).min(at(right)), at(below).min(at(above)));
     let (lo, hi) = (a.min(b), a.max(b));
-    if hi - lo >= CELL {
-        lo + CELL
+    if hi - lo >= h {
+        lo + h
     } else {
-        0.5 * (lo + hi + (2.0 * CELL * CELL - (hi - lo) * (hi - lo)).sqrt())
+        0.5 * (lo + hi + (2.0 * h * h - (hi - lo) * (hi - lo)).sqrt())
     }
 }
 
@@ -232,6 +272,36 @@ fn sides(nx: usize, ny: usize, k: usize) -> [Option<usize>; 4] {
         (j > 0).then(|| k - nx),
         (j + 1 < ny).then(|| k + nx),
     ]
+}
+/// Calls `visit(cell, its centre, the shape's distance)` for every cell of every shape's
+/// bounding box grown by `reach` (a cell is visited once per shape near it).
+fn for_cells_near(
+    nx: usize,
+    ny: usize,
+    walls: &[Segment],
+    circles: &[Circle],
+    reach: f32,
+    mut visit: impl FnMut(usize, Point2<f32>, &dyn Fn(Point2<f32>) -> f32),
+) {
+    let mut boxed = |lo: Point2<f32>, hi: Point2<f32>, dist: &dyn Fn(Point2<f32>) -> f32| {
+        let cell = |v: f32, n: usize| ((v / CELL - 0.5).floor().max(0.0) as usize).min(n);
+        let (i0, j0) = (cell(lo.x - reach, nx), cell(lo.y - reach, ny));
+        let (i1, j1) = (cell(hi.x + reach + CELL, nx), cell(hi.y + reach + CELL, ny));
+        for j in j0..j1.min(ny) {
+            for i in i0..i1.min(nx) {
+                visit(j * nx + i, centre(i, j), dist);
+            }
+        }
+    };
+    for w in walls {
+        let lo = Point2::new(w.from.x.min(w.to.x), w.from.y.min(w.to.y));
+        let hi = Point2::new(w.from.x.max(w.to.x), w.from.y.max(w.to.y));
+        boxed(lo, hi, &|p| w.distance_to(p));
+    }
+    for c in circles {
+        let r = Vector2::new(c.radius, c.radius);
+        boxed(c.center - r, c.center + r, &|p| c.distance_to(p));
+    }
 }
 
 fn centre(i: usize, j: usize) -> Point2<f32> {
@@ -397,5 +467,100 @@ mod tests {
             }
             prev = Some(d);
         }
+    }
+
+    /// A flat cost is the plain free path, bit for bit; a cost of 2 everywhere doubles it.
+    #[test]
+    fn a_flat_cost_is_the_plain_field_and_a_uniform_one_scales_it() {
+        let (room, mut walls) = walled(6.0, 4.0);
+        walls.push(Segment::new([3.0, 0.0], [3.0, 3.0]));
+        let circles = [Circle {
+            center: Point2::new(1.5, 2.0),
+            radius: 0.3,
+        }];
+        let goal = Point2::new(5.0, 0.5);
+        let cells = FreeCells::new(&room, &walls, &circles, 0.26);
+        let plain = DistanceField::new(&cells, goal);
+        for band in [0.0, 0.5] {
+            let flat = ClearanceCost {
+                need: 0.26,
+                band,
+                extra: if band > 0.0 { 0.0 } else { 3.0 },
+            };
+            assert!(flat.is_flat());
+            let field =
+                DistanceField::weighted(&cells, goal, &flat.per_cell(&cells, &walls, &circles));
+            assert_eq!(field.dist, plain.dist);
+        }
+        let doubled = DistanceField::weighted(&cells, goal, &vec![2.0; cells.nx * cells.ny]);
+        for (d2, d) in doubled.dist.iter().zip(&plain.dist) {
+            assert!(d2.is_finite() == d.is_finite());
+            if d.is_finite() {
+                assert!((d2 - 2.0 * d).abs() <= 1e-4 * d.max(1.0), "{d2} vs 2 × {d}");
+            }
+        }
+    }
+
+    /// The cost is 1 beyond the band, `1 + extra` at the grid's clearance, linear between.
+    #[test]
+    fn the_cost_rises_linearly_across_the_band() {
+        let (room, walls) = walled(4.0, 4.0);
+        let cells = FreeCells::new(&room, &walls, &[], 0.26);
+        let cost = ClearanceCost {
+            need: 0.26,
+            band: 0.5,
+            extra: 2.0,
+        };
+        let per_cell = cost.per_cell(&cells, &walls, &[]);
+        // cells on the row through y = 2.05, at x = 0.05, 0.15, …: clearance x to the left wall
+        let row = 20 * cells.nx;
+        for i in 0..20 {
+            let x = (i as f32 + 0.5) * CELL;
+            let want = 1.0 + 2.0 * ((0.76 - x) / 0.5).clamp(0.0, 1.0);
+            assert!((per_cell[row + i] - want).abs() < 1e-5, "x {x}");
+        }
+    }
+
+    /// Descending the field from one side of a post to the other: the plain free path grazes
+    /// the post at the grid's clearance, the one with a clearance cost passes it wide.
+    #[test]
+    fn a_clearance_cost_keeps_the_path_off_a_post() {
+        let (room, walls) = walled(8.0, 6.0);
+        let post = Circle {
+            center: Point2::new(4.0, 3.0),
+            radius: 0.3,
+        };
+        let (start, goal) = (Point2::new(1.5, 3.05), Point2::new(6.5, 3.05));
+        let cells = FreeCells::new(&room, &walls, &[post], 0.26);
+        let cost = ClearanceCost {
+            need: 0.26,
+            band: 0.5,
+            extra: 2.0,
+        };
+        let per_cell = cost.per_cell(&cells, &walls, &[post]);
+        let nearest = |field: &DistanceField| {
+            let mut p = start;
+            let mut closest = f32::INFINITY;
+            for _ in 0..400 {
+                if (p - goal).norm() < 0.2 {
+                    return closest;
+                }
+                p = (0..64)
+                    .map(|k| {
+                        let a = k as f32 * std::f32::consts::TAU / 64.0;
+                        p + 0.05 * Vector2::new(a.cos(), a.sin())
+                    })
+                    .filter_map(|q| field.distance(q).map(|d| (d, q)))
+                    .min_by(|a, b| a.0.total_cmp(&b.0))
+                    .expect("a neighbour with a distance")
+                    .1;
+                closest = closest.min(post.distance_to(p));
+            }
+            panic!("the descent did not reach the goal");
+        };
+        let plain = nearest(&DistanceField::new(&cells, goal));
+        let wide = nearest(&DistanceField::weighted(&cells, goal, &per_cell));
+        assert!(plain < 0.4, "plain path's nearest approach {plain}");
+        assert!(wide > 0.6, "clearance-cost path's nearest approach {wide}");
     }
 }

@@ -288,6 +288,14 @@ fn every_world_file_error_names_the_field() {
             "episode.min_goal_distance",
         ),
         (err_of(|c| c.reward.goal = f32::NAN), "reward.goal"),
+        (
+            err_of(|c| c.reward.clearance_band = -0.5),
+            "reward.clearance_band",
+        ),
+        (
+            err_of(|c| c.reward.clearance_cost = f32::INFINITY),
+            "reward.clearance_cost",
+        ),
         (err_of(|c| c.start.min = [9.8, 5.0]), "start.min"),
         (err_of(|c| c.goal.max = [12.0, 9.0]), "goal"),
         (
@@ -522,4 +530,35 @@ fn the_privileged_tail_points_round_the_wall_and_leaves_the_observation_alone() 
     // turned to face north, the same direction is straight ahead, a little to the right
     with.set_scene(Pose2::new(3.0, 3.0, FRAC_PI_2), goal, &mut b);
     assert!(b[n + 1] > 0.85 && b[n + 2] < 0.0, "{:?}", &b[n..]);
+}
+
+/// With a clearance cost the progress reward measures the wide path: past a doorway it is
+/// longer than the plain free path, and a robot at the doorway's edge is farther from the goal
+/// by it than one in the doorway's middle.
+#[test]
+fn a_clearance_cost_makes_the_doorways_edge_farther_than_its_middle() {
+    let mut c = empty_room();
+    // a wall across the room at x = 5 with a 1.5 m doorway from y = 4.25 to 5.75
+    c.walls.push(Segment::new([5.0, 0.0], [5.0, 4.25]));
+    c.walls.push(Segment::new([5.0, 5.75], [5.0, 10.0]));
+    c.reward.progress_metric = ProgressMetric::Geodesic;
+    let goal = Point2::new(8.0, 5.0);
+    let distance_from = |c: &WorldConfig, p: Point2<f32>| {
+        let mut w = NavWorld::new(c.clone()).unwrap();
+        let mut obs = buf(&w);
+        w.set_scene(Pose2::new(p.x, p.y, 0.0), goal, &mut obs);
+        w.progress_distance().unwrap()
+    };
+    let (middle, edge) = (Point2::new(4.5, 5.0), Point2::new(4.5, 4.55));
+    let plain = [middle, edge].map(|p| distance_from(&c, p));
+    c.reward.clearance_band = 0.5;
+    c.reward.clearance_cost = 2.0;
+    let wide = [middle, edge].map(|p| distance_from(&c, p));
+    assert!(
+        wide[0] > plain[0] && wide[1] > plain[1],
+        "{wide:?} vs {plain:?}"
+    );
+    // the plain path barely minds the 0.45 m offset; the costed one pays for it
+    assert!((plain[1] - plain[0]).abs() < 0.1, "{plain:?}");
+    assert!(wide[1] - wide[0] > 0.2, "{wide:?}");
 }
