@@ -261,8 +261,9 @@ struct EvalArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
-    /// Also write a picture of each failed episode and a table of their causes
-    /// (`causes.csv`) into this directory (with `--world all`, one subdirectory per world).
+    /// Also write a picture of each failed episode, a table of their causes (`causes.csv`)
+    /// and the outcomes by detour, free path over straight line (`detours.csv`), into this
+    /// directory (with `--world all`, one subdirectory per world).
     #[arg(long)]
     failures: Option<PathBuf>,
     /// With --failures: draw at most this many episodes.
@@ -756,6 +757,7 @@ fn eval(args: EvalArgs) -> Result<(), RunError> {
                 };
                 let report = evaluate_failures_file(&bytes, world, &args, &dir)?;
                 out!("{}", report.table_text().trim_end());
+                out!("{}", report.detour_text().trim_end());
                 report.eval
             }
         };
@@ -1430,7 +1432,8 @@ mod tests {
     }
 
     /// `eval --world all` tests on the default world, the generated test set and every example
-    /// world, and with `--failures` gives each its own table of causes.
+    /// world, and with `--failures` gives each its own table of causes and of outcomes by
+    /// detour.
     #[test]
     fn eval_on_all_worlds_covers_every_test_room() {
         let dir = std::env::temp_dir().join(format!("itd3-eval-all-{}", std::process::id()));
@@ -1464,6 +1467,16 @@ mod tests {
         assert!(names.len() >= 6, "{names:?}");
         for name in &names {
             assert!(dir.join(name).join("causes.csv").is_file(), "{name}");
+            let detours =
+                std::fs::read_to_string(dir.join(name).join("detours.csv")).expect("detours.csv");
+            // a header, a line per band, and every episode in one of them
+            assert_eq!(detours.lines().count(), 6, "{name}: {detours}");
+            let counted: usize = detours
+                .lines()
+                .skip(1)
+                .map(|l| l.split(',').nth(2).unwrap().parse::<usize>().unwrap())
+                .sum();
+            assert_eq!(counted, 4, "{name}: {detours}");
         }
         let _ = std::fs::remove_dir_all(&dir);
     }

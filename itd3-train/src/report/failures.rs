@@ -9,6 +9,11 @@
 //! - a timeout is **standing** when the robot covered under 0.5 m in its last 100 steps,
 //!   **circling** when it moved but ended within 1 m of where it was 100 steps before, and
 //!   **wandering** otherwise.
+//!
+//! Every episode, failed or not, is also filed by its **detour**: the free path from the start
+//! to the goal over the straight line ([`DETOUR_BANDS`]). A mapless policy steers by the
+//! straight-line bearing and what its LiDAR shows, so the outcome by detour says how much of
+//! what fails is the way round walls it cannot see past.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -159,6 +164,45 @@ pub fn timeout_cause(path: &[Point2<f32>]) -> Cause {
     }
 }
 
+/// Lower edges of the detour bands outcomes are counted in (free path / straight line); the
+/// last band is open-ended.
+pub const DETOUR_BANDS: [f32; 5] = [1.0, 1.1, 1.3, 1.6, 2.0];
+
+/// How one episode began and ended.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EpisodeDetour {
+    /// Free path from the start to the goal over the straight line (`None` if the grid finds
+    /// no path, which a generated room never has).
+    pub detour: Option<f32>,
+    /// How it ended.
+    pub outcome: Outcome,
+}
+
+/// Success, collision and timeout counts of the episodes of one detour band.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct BandCounts {
+    /// Episodes that reached the goal.
+    pub goals: usize,
+    /// Episodes that collided.
+    pub collisions: usize,
+    /// Episodes that timed out.
+    pub timeouts: usize,
+}
+
+impl BandCounts {
+    /// Episodes in the band.
+    pub fn episodes(&self) -> usize {
+        self.goals + self.collisions + self.timeouts
+    }
+}
+
+/// The band of [`DETOUR_BANDS`] a detour falls in (the first for `None` or below 1, which
+/// the grid's rounding can give a straight path).
+pub fn detour_band(detour: Option<f32>) -> usize {
+    let d = detour.unwrap_or(1.0);
+    DETOUR_BANDS.iter().rposition(|lo| d >= *lo).unwrap_or(0)
+}
+
 /// One failed episode.
 #[derive(Clone, Debug, Serialize)]
 pub struct Failure {
@@ -177,6 +221,8 @@ pub struct FailureReport {
     pub eval: EvalReport,
     /// Every failed episode, in order.
     pub failures: Vec<Failure>,
+    /// Every episode's detour and outcome, in order.
+    pub episodes: Vec<EpisodeDetour>,
 }
 
 impl FailureReport {
@@ -204,6 +250,66 @@ impl FailureReport {
         s
     }
 
+    /// Outcomes per detour band, one entry per band of [`DETOUR_BANDS`].
+    pub fn by_detour(&self) -> [BandCounts; DETOUR_BANDS.len()] {
+        let mut bands = [BandCounts::default(); DETOUR_BANDS.len()];
+        for e in &self.episodes {
+            let b = &mut bands[detour_band(e.detour)];
+            match e.outcome {
+                Outcome::Goal => b.goals += 1,
+                Outcome::Collision => b.collisions += 1,
+                Outcome::Timeout | Outcome::Running => b.timeouts += 1,
+            }
+        }
+        bands
+    }
+
+    /// The outcomes by detour as CSV: `detour_from,detour_to,episodes,success,collision,timeout`
+    /// (rates within the band; the last band's upper edge is `inf`).
+    pub fn detour_csv(&self) -> String {
+        let mut s = String::from(
+            "detour_from,detour_to,episodes,success,collision,timeout
+",
+        );
+        for (i, b) in self.by_detour().iter().enumerate() {
+            let n = b.episodes().max(1) as f64;
+            s.push_str(&format!(
+                "{},{},{},{:.4},{:.4},{:.4}
+",
+                DETOUR_BANDS[i],
+                band_end(i).map_or("inf".to_string(), |e| e.to_string()),
+                b.episodes(),
+                b.goals as f64 / n,
+                b.collisions as f64 / n,
+                b.timeouts as f64 / n
+            ));
+        }
+        s
+    }
+
+    /// The outcomes by detour as aligned text.
+    pub fn detour_text(&self) -> String {
+        let mut s = String::from(
+            "by detour (free path / straight line): episodes, success / collision / timeout
+",
+        );
+        for (i, b) in self.by_detour().iter().enumerate() {
+            let n = b.episodes().max(1) as f64;
+            let band = match band_end(i) {
+                Some(e) => format!("{:.1}–{:.1}", DETOUR_BANDS[i], e),
+                None => format!("≥ {:.1}", DETOUR_BANDS[i]),
+            };
+            s.push_str(&format!(
+                "  {band:<9} {:>5}  {:>5.1} / {:>5.1} / {:>5.1} %\n",
+                b.episodes(),
+                100.0 * b.goals as f64 / n,
+                100.0 * b.collisions as f64 / n,
+                100.0 * b.timeouts as f64 / n
+            ));
+        }
+        s
+    }
+
     /// The table of causes as aligned text.
     pub fn table_text(&self) -> String {
         let n = self.eval.episodes.max(1) as f64;
@@ -224,9 +330,14 @@ impl FailureReport {
     }
 }
 
+/// The upper edge of detour band `i` (`None` for the last).
+fn band_end(i: usize) -> Option<f32> {
+    DETOUR_BANDS.get(i + 1).copied()
+}
+
 /// Evaluates `policy` on the first `episodes` of `set` and writes, into `dir`, a picture of
-/// each of the first `max_pictures` failures (`failure-<episode>-<cause>.png`) and the table of
-/// causes (`causes.csv`).
+/// each of the first `max_pictures` failures (`failure-<episode>-<cause>.png`), the table of
+/// causes (`causes.csv`) and the outcomes by detour (`detours.csv`).
 pub fn evaluate_failures(
     policy: &mut dyn Policy,
     world: &mut NavWorld,
@@ -236,18 +347,30 @@ pub fn evaluate_failures(
     max_pictures: usize,
 ) -> Result<FailureReport, RenderError> {
     let mut failures = Vec::new();
+    let mut detours = Vec::with_capacity(episodes);
     let mut trace: Option<(usize, EpisodeTrace)> = None;
     let mut drawn = Ok(());
     let eval = evaluate(policy, world, episodes, set, |k, w, outcome| {
         // the first call of an episode comes right after its reset
         if trace.as_ref().is_none_or(|(e, _)| *e != k) {
             trace = Some((k, EpisodeTrace::begin(w)));
+            let straight = (w.goal() - w.pose().position).norm();
+            let detour = w.free_path_distance().map(|d| d / straight.max(1e-6));
+            detours.push(EpisodeDetour {
+                detour,
+                outcome: Outcome::Running,
+            });
             return;
         }
         let Some((_, t)) = trace.as_mut() else {
             return;
         };
         t.record(w);
+        if outcome != Outcome::Running {
+            if let Some(last) = detours.last_mut() {
+                last.outcome = outcome;
+            }
+        }
         if matches!(outcome, Outcome::Collision | Outcome::Timeout) {
             let cause = if outcome == Outcome::Collision {
                 collision_cause(w)
@@ -270,9 +393,18 @@ pub fn evaluate_failures(
         }
     });
     drawn?;
-    let report = FailureReport { eval, failures };
-    let csv = dir.join("causes.csv");
-    std::fs::write(&csv, report.table_csv()).map_err(|e| RenderError::new(&csv, e.to_string()))?;
+    let report = FailureReport {
+        eval,
+        failures,
+        episodes: detours,
+    };
+    for (name, text) in [
+        ("causes.csv", report.table_csv()),
+        ("detours.csv", report.detour_csv()),
+    ] {
+        let file = dir.join(name);
+        std::fs::write(&file, text).map_err(|e| RenderError::new(&file, e.to_string()))?;
+    }
     Ok(report)
 }
 
@@ -360,5 +492,67 @@ mod tests {
             .map(|k| Point2::new(k as f32 * 0.05, 1.0))
             .collect();
         assert_eq!(timeout_cause(&line), Cause::Wandering);
+    }
+
+    /// Behind the default world's internal wall the free path is longer than the straight
+    /// line; in the open it is the straight line.
+    #[test]
+    fn the_detour_is_the_free_path_over_the_straight_line() {
+        let mut w = empty();
+        let mut obs = vec![0.0; w.obs_dim()];
+        // the wall y = 3.3 runs from x = 2 to 6: from (4, 2) to (4, 4.6) the way is round it
+        w.set_scene(Pose2::new(4.0, 2.0, 0.0), Point2::new(4.0, 4.6), &mut obs);
+        let behind = w.free_path_distance().unwrap() / 2.6;
+        w.set_scene(Pose2::new(1.0, 8.5, 0.0), Point2::new(9.0, 8.5), &mut obs);
+        let open = w.free_path_distance().unwrap() / 8.0;
+        assert!((1.0..1.03).contains(&open), "{open}");
+        // round the wall's nearer end, x = 2 or 6, at the grid's clearance: 5.04 m, which the
+        // first-order march overstates for diagonal paths round a corner (here by 15 %)
+        assert!((5.0 / 2.6..1.2 * 5.04 / 2.6).contains(&behind), "{behind}");
+        assert_eq!(detour_band(Some(open)), 0);
+        assert_eq!(detour_band(Some(behind)), 4);
+    }
+
+    /// Each episode is counted once, in its band, by its outcome.
+    #[test]
+    fn outcomes_are_counted_by_detour_band() {
+        let eval = EvalReport {
+            episodes: 6,
+            success_rate: 0.5,
+            collision_rate: 1.0 / 6.0,
+            timeout_rate: 2.0 / 6.0,
+            collision_or_timeout_rate: 0.5,
+            mean_steps_to_goal: Some(10.0),
+            mean_return: 0.0,
+        };
+        let e = |detour, outcome| EpisodeDetour { detour, outcome };
+        let report = FailureReport {
+            eval,
+            failures: Vec::new(),
+            episodes: vec![
+                e(Some(0.99), Outcome::Goal),
+                e(Some(1.05), Outcome::Goal),
+                e(None, Outcome::Collision),
+                e(Some(1.2), Outcome::Timeout),
+                e(Some(2.0), Outcome::Goal),
+                e(Some(7.5), Outcome::Timeout),
+            ],
+        };
+        let bands = report.by_detour();
+        let c = |goals, collisions, timeouts| BandCounts {
+            goals,
+            collisions,
+            timeouts,
+        };
+        assert_eq!(
+            bands,
+            [c(2, 1, 0), c(0, 0, 1), c(0, 0, 0), c(0, 0, 0), c(1, 0, 1)]
+        );
+        let csv = report.detour_csv();
+        assert!(csv.starts_with("detour_from,detour_to,episodes,success,collision,timeout\n1,1.1,3,0.6667,0.3333,0.0000\n"), "{csv}");
+        assert!(
+            csv.trim_end().ends_with("2,inf,2,0.5000,0.0000,0.5000"),
+            "{csv}"
+        );
     }
 }

@@ -222,6 +222,14 @@ impl NavWorld {
         self.observe(obs);
     }
 
+    /// The length (m) of the shortest free path from the robot to the goal on the
+    /// reachability grid, whatever `reward.progress_metric` is; `None` where the grid has no
+    /// path from the robot's cell. It marches over the whole room: for reports, not for
+    /// every step.
+    pub fn free_path_distance(&self) -> Option<f32> {
+        DistanceField::new(&self.free_cells(), self.goal).distance(self.pose.position)
+    }
+
     /// The free cells of this episode's room and obstacles, at the reachability grid's
     /// clearance.
     fn free_cells(&self) -> FreeCells {
