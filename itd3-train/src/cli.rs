@@ -210,6 +210,10 @@ struct TrainArgs {
     /// the policy and its weight file are unchanged).
     #[arg(long)]
     privileged_critic: bool,
+    /// Steps per stored transition: n-step returns (ours), the discounted sum of `n` rewards
+    /// and a target that bootstraps `n` steps on; 1 is the paper's one-step target.
+    #[arg(long, default_value_t = 1, value_parser = n_step)]
+    n_step: usize,
     /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
     /// an existing run directory is never overwritten.
     #[arg(long)]
@@ -390,6 +394,17 @@ fn count(s: &str) -> Result<usize, String> {
     }
 }
 
+/// An n-step horizon: `1..=MAX_N_STEP`.
+fn n_step(s: &str) -> Result<usize, String> {
+    match count(s)? {
+        n if n <= crate::run::MAX_N_STEP => Ok(n),
+        n => Err(format!(
+            "must be at most {}, got {n}",
+            crate::run::MAX_N_STEP
+        )),
+    }
+}
+
 /// A world file, or a built-in world by name (`default`, `generated`); the default world if
 /// none is given.
 fn load_world(path: &Option<PathBuf>) -> Result<WorldConfig, RunError> {
@@ -439,6 +454,7 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     cfg.agent.td3.value_clip_every = args.value_clip_every;
     cfg.train.exploration_noise = args.exploration_noise;
     cfg.agent.td3.privileged_critic = args.privileged_critic;
+    cfg.train.n_step = args.n_step;
     cfg.train_generator = (args.generated_share != 0.0).then_some(GeneratorConfig {
         share: args.generated_share,
         ..GeneratorConfig::default()
@@ -1347,6 +1363,26 @@ mod tests {
         .expect("a negative noise is refused");
         assert!(e.to_string().contains("train.exploration_noise"), "{e}");
         assert!(!out.exists(), "nothing written");
+    }
+
+    /// `--n-step` reaches the run's configuration and is range-checked on the command line and
+    /// in `config.toml`.
+    #[test]
+    fn n_step_is_passed_on_and_checked() {
+        let cli = Cli::try_parse_from(["itd3-train", "train", "--n-step", "8"]).unwrap();
+        let Some(Command::Train(args)) = cli.command else {
+            panic!("not a train command");
+        };
+        let cfg = run_config(&args).unwrap();
+        assert_eq!(cfg.train.n_step, 8);
+        assert_eq!(run_config(&TrainArgs::default()).unwrap().train.n_step, 1);
+        for bad in ["0", "501", "x"] {
+            assert!(Cli::try_parse_from(["itd3-train", "train", "--n-step", bad]).is_err());
+        }
+        let mut c = cfg.clone();
+        c.train.n_step = 0;
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("train.n_step"), "{e}");
     }
 
     /// `--privileged-critic` reaches the run's configuration, and a run with it is labelled

@@ -34,4 +34,6 @@ pub trait Agent: Policy {
     fn update(&mut self, batch: &Batch) -> UpdateStats;
     /// Training batch size the agent's buffers are sized for.
     fn batch_size(&self) -> usize;
+    /// The discount `γ` its TD target uses (n-step returns sum rewards with it).
+    fn gamma(&self) -> f32;
 }

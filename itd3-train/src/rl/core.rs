@@ -8,7 +8,8 @@
 //!    prediction error `e`;
 //! 2. target action `a' = clip(π_t(s') + clip(ε, −c, c), −1, 1)`, `ε ~ N(0, σ)`;
 //! 3. (ITD3) the intrinsic reward `β e / (M + 1e-8)` with `M ← max(ρ M, max e)`, added to `r`;
-//! 4. TD target `y = R + γ (1 − terminal) min_i Q_t,i(s', a')`, the bootstrapped value
+//! 4. TD target `y = R + γ^h (1 − terminal) min_i Q_t,i(s', a')` (`h` the transition's
+//!    horizon, 1 unless n-step returns), the bootstrapped value
 //!    clipped to the range of targets seen so far when `value_clip_every > 0` ([`ValueRange`]);
 //! 5. (ITD3) the latent loss over the whole batch (the MMD term couples every row);
 //! 6. critic regression on `mean (Q_i(s, a) − y)²`, one Adam step per critic;
@@ -509,6 +510,10 @@ impl<N: Networks> Agent for ActorCritic<N> {
         self.cfg.batch_size
     }
 
+    fn gamma(&self) -> f32 {
+        self.cfg.gamma
+    }
+
     fn update(&mut self, batch: &Batch) -> UpdateStats {
         let cfg = self.cfg;
         let full = batch.rows;
@@ -596,7 +601,9 @@ impl<N: Networks> Agent for ActorCritic<N> {
                 if let Some(range) = &clip {
                     min_q = range.clip(min_q);
                 }
-                s.y[i] = reward + cfg.gamma * (1.0 - s.batch.terminal[i]) * min_q;
+                // γ^horizon: γ itself, bit for bit, for a single step
+                let discount = cfg.gamma.powi(s.batch.horizon[i] as i32);
+                s.y[i] = reward + discount * (1.0 - s.batch.terminal[i]) * min_q;
             }
             for (i, critic) in critics.iter().enumerate() {
                 nets.critic_value(&critic.params, i, &s.batch, &mut s.tapes, &mut s.q);

@@ -3,7 +3,7 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-/// A ring buffer of `(s, a, r, s', terminal)` transitions, stored row by row.
+/// A ring buffer of `(s, a, r, s', terminal, horizon)` transitions, stored row by row.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ReplayBuffer {
     capacity: usize,
@@ -16,6 +16,9 @@ pub struct ReplayBuffer {
     next_obs: Vec<f32>,
     /// 1.0 where `s'` is terminal (goal or collision), 0.0 otherwise (running or truncated).
     terminal: Vec<f32>,
+    /// Steps from `s` to `s'`: 1, or up to `n` with n-step returns, where `r` is the
+    /// discounted sum of their rewards and the target bootstraps with `γ^horizon`.
+    horizon: Vec<f32>,
 }
 
 /// A sampled minibatch, every field column-major `(B, width)`.
@@ -33,6 +36,8 @@ pub struct Batch {
     pub next_obs: Vec<f32>,
     /// Terminal flags: `(B)`.
     pub terminal: Vec<f32>,
+    /// Steps from `s` to `s'`: `(B)`, 1 unless n-step returns.
+    pub horizon: Vec<f32>,
 }
 
 impl Batch {
@@ -45,6 +50,7 @@ impl Batch {
             rew: vec![0.0; rows],
             next_obs: vec![0.0; rows * obs_dim],
             terminal: vec![0.0; rows],
+            horizon: vec![1.0; rows],
         }
     }
 }
@@ -73,6 +79,7 @@ impl Batch {
         copy(&self.rew, &mut dst.rew);
         copy(&self.next_obs, &mut dst.next_obs);
         copy(&self.terminal, &mut dst.terminal);
+        copy(&self.horizon, &mut dst.horizon);
     }
 }
 
@@ -105,6 +112,7 @@ impl ReplayBuffer {
             rew: Vec::new(),
             next_obs: Vec::new(),
             terminal: Vec::new(),
+            horizon: Vec::new(),
         }
     }
 
@@ -118,16 +126,27 @@ impl ReplayBuffer {
         self.rew.is_empty()
     }
 
-    /// Stores a transition, overwriting the oldest once full.
-    pub fn push(&mut self, obs: &[f32], act: &[f32], rew: f32, next_obs: &[f32], terminal: bool) {
+    /// Stores a transition `horizon` steps long (1 for a single step), overwriting the oldest
+    /// once full.
+    pub fn push(
+        &mut self,
+        obs: &[f32],
+        act: &[f32],
+        rew: f32,
+        next_obs: &[f32],
+        terminal: bool,
+        horizon: u32,
+    ) {
         let (n, m) = (self.obs_dim, self.act_dim);
         let t = if terminal { 1.0 } else { 0.0 };
+        let h = horizon as f32;
         if self.len() < self.capacity {
             self.obs.extend_from_slice(&obs[..n]);
             self.act.extend_from_slice(&act[..m]);
             self.rew.push(rew);
             self.next_obs.extend_from_slice(&next_obs[..n]);
             self.terminal.push(t);
+            self.horizon.push(h);
         } else {
             let i = self.next;
             self.obs[i * n..(i + 1) * n].copy_from_slice(&obs[..n]);
@@ -135,8 +154,24 @@ impl ReplayBuffer {
             self.rew[i] = rew;
             self.next_obs[i * n..(i + 1) * n].copy_from_slice(&next_obs[..n]);
             self.terminal[i] = t;
+            self.horizon[i] = h;
         }
         self.next = (self.next + 1) % self.capacity;
+    }
+
+    /// Transition `i` in the order stored (before the ring wraps): `(s, a, r, s', terminal,
+    /// horizon)`.
+    #[cfg(test)]
+    pub fn transition(&self, i: usize) -> (&[f32], &[f32], f32, &[f32], bool, u32) {
+        let (n, m) = (self.obs_dim, self.act_dim);
+        (
+            &self.obs[i * n..(i + 1) * n],
+            &self.act[i * m..(i + 1) * m],
+            self.rew[i],
+            &self.next_obs[i * n..(i + 1) * n],
+            self.terminal[i] == 1.0,
+            self.horizon[i] as u32,
+        )
     }
 
     /// Fills `batch` with transitions drawn uniformly with replacement. The buffer must not be
@@ -154,6 +189,7 @@ impl ReplayBuffer {
             }
             batch.rew[b] = self.rew[i];
             batch.terminal[b] = self.terminal[i];
+            batch.horizon[b] = self.horizon[i];
         }
     }
 }
@@ -169,7 +205,7 @@ mod tests {
         let mut rb = ReplayBuffer::new(3, 2, 1);
         for k in 0..5 {
             let v = k as f32;
-            rb.push(&[v, v], &[v], v, &[v + 0.5, v + 0.5], k % 2 == 0);
+            rb.push(&[v, v], &[v], v, &[v + 0.5, v + 0.5], k % 2 == 0, 1);
         }
         assert_eq!(rb.len(), 3);
         let mut rews = rb.rew.clone();
@@ -188,6 +224,7 @@ mod tests {
                 v,
                 &[v + 1.0, 0.0, 0.0],
                 k == 7,
+                1 + k % 3,
             );
         }
         let mut rng = StdRng::seed_from_u64(0);
@@ -202,6 +239,7 @@ mod tests {
             assert_eq!(batch.act[16 + b], v);
             assert_eq!(batch.next_obs[b], v + 1.0);
             assert_eq!(batch.terminal[b], if v == 7.0 { 1.0 } else { 0.0 });
+            assert_eq!(batch.horizon[b], (1 + v as u32 % 3) as f32);
         }
         // a shard holds the same rows
         let mut shard = Batch::new(5, 3, 2);

@@ -6,6 +6,7 @@
 //! ([`seeds::stream`]), so the loop's state is its counters, the replay buffer, the agent and
 //! the episode in progress: a resumed run continues exactly as the uninterrupted one would have.
 
+use std::collections::VecDeque;
 use std::time::Instant;
 
 use rand::rngs::StdRng;
@@ -41,6 +42,17 @@ pub struct TrainConfig {
     pub eval_episodes: usize,
     /// Run seed: weights, exploration, sampling and training episodes derive from it.
     pub seed: u64,
+    /// Steps per stored transition (n-step returns, ours; docs/design.md §3): each transition's
+    /// reward is the discounted sum of the next `n_step` rewards and its target bootstraps
+    /// `n_step` steps on, or fewer where the episode ends first. 1, the default, is TD3's and
+    /// the paper's one-step target.
+    #[serde(default = "one_step")]
+    pub n_step: usize,
+}
+
+/// The default of [`TrainConfig::n_step`].
+fn one_step() -> usize {
+    1
 }
 
 impl Default for TrainConfig {
@@ -53,6 +65,7 @@ impl Default for TrainConfig {
             eval_every: 5_000,
             eval_episodes: 50,
             seed: 0,
+            n_step: 1,
         }
     }
 }
@@ -157,6 +170,20 @@ pub struct LoopState {
     /// before exact resume, whose episode in progress restarts from its seed.
     #[serde(default)]
     pub episode_in_progress: Vec<u8>,
+    /// Its steps not yet stored as n-step transitions (fewer than `n_step`).
+    #[serde(default)]
+    pub pending: Vec<PendingStep>,
+}
+
+/// A step of the episode in progress whose n-step transition is not complete yet.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PendingStep {
+    /// The state it acted in.
+    pub obs: Vec<f32>,
+    /// The action taken.
+    pub act: Vec<f32>,
+    /// The reward it earned.
+    pub rew: f32,
 }
 
 /// A training run of one agent on one environment.
@@ -178,6 +205,8 @@ pub struct Trainer<A, E> {
     action: Vec<f32>,
     batch: Batch,
     started: Instant,
+    /// The episode's latest steps, oldest first, until their n-step transitions are complete.
+    pending: VecDeque<PendingStep>,
 }
 
 impl<A: Agent, E: Env + Clone> Trainer<A, E> {
@@ -208,21 +237,57 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
             action: vec![0.0; m],
             batch,
             started: Instant::now(),
+            pending: VecDeque::new(),
             state,
         };
-        // A resumed run continues the episode in progress at its checkpoint, exactly.
+        // A resumed run continues the episode in progress at its checkpoint, exactly, with its
+        // pending steps.
         let saved = std::mem::take(&mut t.state.episode_in_progress);
+        let pending = std::mem::take(&mut t.state.pending);
         if saved.is_empty() || t.env.load_episode(&saved, &mut t.obs).is_err() {
             let seed = seeds::train_episode(cfg.seed, t.state.episode);
             t.env.reset(seed, &mut t.obs);
+        } else {
+            t.pending = pending.into();
         }
         t
+    }
+
+    /// Stores the pending steps whose transitions are complete, with `s'` the newest state:
+    /// the oldest once `n_step` are pending, every one when the episode has ended (a terminal
+    /// `s'` is not bootstrapped from; after a timeout the target bootstraps over the steps
+    /// that are left). A transition's reward is `Σ_j γ^j r_j` over its steps.
+    fn store_complete(&mut self, terminated: bool, done: bool) {
+        let gamma = self.agent.gamma();
+        let n = self.cfg.n_step.max(1);
+        while self.pending.len() >= n || (done && !self.pending.is_empty()) {
+            let horizon = self.pending.len().min(n);
+            let mut steps = self.pending.iter().take(horizon);
+            let Some(first) = steps.next() else {
+                break;
+            };
+            // a single step's reward is its own, bit for bit
+            let mut ret = first.rew;
+            for (j, p) in steps.enumerate() {
+                ret += gamma.powi(j as i32 + 1) * p.rew;
+            }
+            self.replay.push(
+                &first.obs,
+                &first.act,
+                ret,
+                &self.next_obs,
+                terminated,
+                horizon as u32,
+            );
+            self.pending.pop_front();
+        }
     }
 
     /// The loop's state for a checkpoint, the episode in progress included.
     pub fn checkpoint_state(&self) -> LoopState {
         LoopState {
             episode_in_progress: self.env.save_episode(),
+            pending: self.pending.iter().cloned().collect(),
             ..self.state.clone()
         }
     }
@@ -259,13 +324,12 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
 
         // 2. Step and store; only goal and collision are terminal, a timeout is not.
         let out = self.env.step(&self.action, &mut self.next_obs);
-        self.replay.push(
-            &self.obs,
-            &self.action,
-            out.reward,
-            &self.next_obs,
-            out.terminated,
-        );
+        self.pending.push_back(PendingStep {
+            obs: self.obs.clone(),
+            act: self.action.clone(),
+            rew: out.reward,
+        });
+        self.store_complete(out.terminated, out.done());
         std::mem::swap(&mut self.obs, &mut self.next_obs);
 
         // 3. On episode end, start the next training episode.
@@ -381,6 +445,77 @@ mod tests {
             "held-out return {:.1} → {:.1}",
             before.mean_return,
             after.mean_return
+        );
+    }
+
+    /// The same random-action steps stored one by one and as 3-step transitions: each 3-step
+    /// transition is the three one-step ones folded, `r₀ + γ r₁ + γ² r₂` to the state three
+    /// steps on; where an episode ends sooner, it folds what is left, terminal if the episode
+    /// ended in a goal or a collision.
+    #[test]
+    fn n_step_transitions_fold_the_one_step_ones() {
+        use crate::env::world::NavWorld;
+        let run = |n_step| {
+            let cfg = TrainConfig {
+                total_steps: 3_000,
+                warmup_steps: 3_000,
+                eval_every: 3_000,
+                eval_episodes: 1,
+                n_step,
+                ..TrainConfig::default()
+            };
+            // short episodes, so that some end in a timeout
+            let mut c = crate::env::world::WorldConfig::default();
+            c.episode.max_steps = 40;
+            let world = NavWorld::new(c).unwrap();
+            let n = crate::env::Env::obs_dim(&world);
+            let agent = Td3::new(n, 2, Td3Config::default(), 0, 1);
+            let mut t = Trainer::new(cfg, agent, world, None, LoopState::default());
+            for _ in 0..3_000 {
+                t.step();
+            }
+            t
+        };
+        let (one, three) = (run(1), run(3));
+        let gamma = Td3Config::default().gamma;
+        let mut ends = (0, 0);
+        for i in 0..three.replay.len() {
+            let (s, a, r, s3, terminal, h) = three.replay.transition(i);
+            let steps: Vec<_> = (i..i + h as usize)
+                .map(|j| one.replay.transition(j))
+                .collect();
+            let last = steps[steps.len() - 1];
+            // the window's steps follow one another in one episode…
+            for w in steps.windows(2) {
+                assert_eq!(w[0].3, w[1].0, "transition {i}");
+            }
+            // …and it is short only where that episode ends
+            if h < 3 && i + (h as usize) < one.replay.len() {
+                assert_ne!(
+                    last.3,
+                    one.replay.transition(i + h as usize).0,
+                    "transition {i}"
+                );
+            }
+            assert!((1..=3).contains(&h), "transition {i}: horizon {h}");
+            assert_eq!((s, a), (steps[0].0, steps[0].1), "transition {i}");
+            let mut folded = steps[0].2;
+            for (j, t) in steps.iter().enumerate().skip(1) {
+                folded += gamma.powi(j as i32) * t.2;
+            }
+            assert_eq!(r.to_bits(), folded.to_bits(), "transition {i}");
+            assert_eq!(s3, last.3, "transition {i}");
+            assert_eq!(terminal, last.4, "transition {i}");
+            if h < 3 {
+                ends.0 += 1;
+                ends.1 += usize::from(terminal);
+            }
+        }
+        // the pending steps of the episode in progress are all that is missing
+        assert!(one.replay.len() - three.replay.len() <= 2);
+        assert!(
+            ends.1 > 0 && ends.0 > ends.1,
+            "short windows {ends:?}: goals or collisions, and timeouts too"
         );
     }
 

@@ -47,6 +47,10 @@ pub const DEFAULT_PROGRESS_METRIC: ProgressMetric = ProgressMetric::Geodesic;
 /// which is what `--value-clip-every 250` gives (docs/design.md §3).
 pub const DEFAULT_VALUE_CLIP_EVERY: usize = 0;
 
+/// The longest n-step return a run may ask for (`train.n_step`): past a few hundred steps
+/// the "return" is a whole episode's and the pending window a whole episode's states.
+pub const MAX_N_STEP: usize = 500;
+
 /// The exploration noise unless a run says otherwise (the training loop's own default).
 pub use crate::rl::train::DEFAULT_EXPLORATION_NOISE;
 
@@ -247,6 +251,7 @@ impl RunConfig {
                 usize::MAX,
             ),
             ("train.eval_every", self.train.eval_every, 1, usize::MAX),
+            ("train.n_step", self.train.n_step, 1, MAX_N_STEP),
             (
                 "train.eval_episodes",
                 self.train.eval_episodes,
@@ -454,6 +459,13 @@ impl Agent for AnyAgent {
         match self {
             AnyAgent::Td3(a) => a.batch_size(),
             AnyAgent::Itd3(a) => a.batch_size(),
+        }
+    }
+
+    fn gamma(&self) -> f32 {
+        match self {
+            AnyAgent::Td3(a) => a.gamma(),
+            AnyAgent::Itd3(a) => a.gamma(),
         }
     }
 }
@@ -1002,10 +1014,12 @@ mod tests {
 
     #[test]
     fn a_run_killed_mid_episode_and_resumed_ends_with_the_same_weights_bit_for_bit() {
-        for (algo, threads) in [(Algo::Itd3, 2), (Algo::Td3, 1)] {
+        // n-step returns: the checkpoint must carry the episode's pending steps too
+        for (algo, threads, n_step) in [(Algo::Itd3, 2, 1), (Algo::Td3, 1, 1), (Algo::Td3, 1, 5)] {
             let mut cfg = tiny_config();
             cfg.algo = algo;
             cfg.threads = threads;
+            cfg.train.n_step = n_step;
             cfg.world.sensor.noise_std = 0.02; // the noise stream must resume too
             let (straight, _) = train_through(&cfg, None);
             // killed at step 950: the last checkpoint (step 800) was taken mid-episode
@@ -1014,7 +1028,7 @@ mod tests {
             assert_eq!(
                 agent_bits(&straight),
                 agent_bits(&resumed),
-                "{algo:?} on {threads} threads"
+                "{algo:?} on {threads} threads, n-step {n_step}"
             );
         }
     }
