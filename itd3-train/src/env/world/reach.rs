@@ -441,6 +441,18 @@ mod tests {
         assert!(field.distance(Point2::new(4.0, 2.0)).is_some());
     }
 
+    /// A 6 m × 4 m room cut by a wall with a doorway at its top, a post on the start's side,
+    /// and a goal on the other side: `(room, walls, circles, goal)`.
+    fn wall_and_post() -> (Room, Vec<Segment>, [Circle; 1], Point2<f32>) {
+        let (room, mut walls) = walled(6.0, 4.0);
+        walls.push(Segment::new([3.0, 0.0], [3.0, 3.0]));
+        let circles = [Circle {
+            center: Point2::new(1.5, 2.0),
+            radius: 0.3,
+        }];
+        (room, walls, circles, Point2::new(5.0, 0.5))
+    }
+
     /// Along a drive in 1 cm steps, past an obstacle, the distance changes by about the step
     /// at most (it is a path length). Beside an obstacle the march's cells disagree by a few
     /// centimetres (the cells next to blocked ones are updated from one side only), which
@@ -448,13 +460,7 @@ mod tests {
     /// so such a jump shifts one step's reward and not the sum over an episode.
     #[test]
     fn the_distance_changes_no_faster_than_the_robot_moves() {
-        let (room, mut walls) = walled(6.0, 4.0);
-        walls.push(Segment::new([3.0, 0.0], [3.0, 3.0]));
-        let circles = [Circle {
-            center: Point2::new(1.5, 2.0),
-            radius: 0.3,
-        }];
-        let goal = Point2::new(5.0, 0.5);
+        let (room, walls, circles, goal) = wall_and_post();
         let field = DistanceField::new(&FreeCells::new(&room, &walls, &circles, 0.26), goal);
         let step = 0.01;
         let mut prev = None;
@@ -472,13 +478,7 @@ mod tests {
     /// A flat cost is the plain free path, bit for bit; a cost of 2 everywhere doubles it.
     #[test]
     fn a_flat_cost_is_the_plain_field_and_a_uniform_one_scales_it() {
-        let (room, mut walls) = walled(6.0, 4.0);
-        walls.push(Segment::new([3.0, 0.0], [3.0, 3.0]));
-        let circles = [Circle {
-            center: Point2::new(1.5, 2.0),
-            radius: 0.3,
-        }];
-        let goal = Point2::new(5.0, 0.5);
+        let (room, walls, circles, goal) = wall_and_post();
         let cells = FreeCells::new(&room, &walls, &circles, 0.26);
         let plain = DistanceField::new(&cells, goal);
         for band in [0.0, 0.5] {
