@@ -179,7 +179,7 @@ pub struct EpisodeDetour {
 }
 
 /// Success, collision and timeout counts of the episodes of one detour band.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct BandCounts {
     /// Episodes that reached the goal.
     pub goals: usize,
@@ -267,15 +267,11 @@ impl FailureReport {
     /// The outcomes by detour as CSV: `detour_from,detour_to,episodes,success,collision,timeout`
     /// (rates within the band; the last band's upper edge is `inf`).
     pub fn detour_csv(&self) -> String {
-        let mut s = String::from(
-            "detour_from,detour_to,episodes,success,collision,timeout
-",
-        );
+        let mut s = String::from("detour_from,detour_to,episodes,success,collision,timeout\n");
         for (i, b) in self.by_detour().iter().enumerate() {
             let n = b.episodes().max(1) as f64;
             s.push_str(&format!(
-                "{},{},{},{:.4},{:.4},{:.4}
-",
+                "{},{},{},{:.4},{:.4},{:.4}\n",
                 DETOUR_BANDS[i],
                 band_end(i).map_or("inf".to_string(), |e| e.to_string()),
                 b.episodes(),
@@ -290,8 +286,7 @@ impl FailureReport {
     /// The outcomes by detour as aligned text.
     pub fn detour_text(&self) -> String {
         let mut s = String::from(
-            "by detour (free path / straight line): episodes, success / collision / timeout
-",
+            "by detour (free path / straight line): episodes, success / collision / timeout\n",
         );
         for (i, b) in self.by_detour().iter().enumerate() {
             let n = b.episodes().max(1) as f64;

@@ -253,7 +253,7 @@ impl NavWorld {
                 extra: rw.clearance_cost,
             };
             let per_cell = cost.per_cell(&cells, &self.layout.walls, &self.obstacles);
-            DistanceField::weighted(&cells, self.goal, &per_cell)
+            DistanceField::weighted(&cells, self.goal, per_cell)
         });
         self.prev_distance = self.progress_distance().unwrap_or(0.0);
     }

@@ -163,14 +163,15 @@ impl DistanceField {
     /// 8-neighbour graph overstates diagonal ones by up to 41 % or 8 %. The march starts from the free cells of the 3 × 3
     /// block around `to`, each at its straight-line distance from `to`.
     pub fn new(cells: &FreeCells, to: Point2<f32>) -> Self {
-        Self::weighted(cells, to, &vec![1.0; cells.nx * cells.ny])
+        Self::weighted(cells, to, vec![1.0; cells.nx * cells.ny])
     }
 
     /// The march of [`DistanceField::new`] with a cost per metre for every cell
     /// ([`ClearanceCost::per_cell`]): each update solves `|∇D| = cost` (`CELL · cost` in place
     /// of `CELL`), and [`DistanceField::distance`]'s last straight stretch costs its cell's
-    /// cost per metre. With every cost 1 it is [`DistanceField::new`], bit for bit.
-    pub fn weighted(cells: &FreeCells, to: Point2<f32>, cost: &[f32]) -> Self {
+    /// cost per metre. [`DistanceField::new`] is this with every cost 1, which multiplies
+    /// exactly: the plain march, bit for bit.
+    pub fn weighted(cells: &FreeCells, to: Point2<f32>, cost: Vec<f32>) -> Self {
         use std::cmp::Reverse;
         use std::collections::BinaryHeap;
         let (nx, ny) = (cells.nx, cells.ny);
@@ -202,7 +203,6 @@ impl DistanceField {
                 }
             }
         }
-        let cost = cost.to_vec();
         Self { nx, ny, dist, cost }
     }
 
@@ -489,10 +489,10 @@ mod tests {
             };
             assert!(flat.is_flat());
             let field =
-                DistanceField::weighted(&cells, goal, &flat.per_cell(&cells, &walls, &circles));
+                DistanceField::weighted(&cells, goal, flat.per_cell(&cells, &walls, &circles));
             assert_eq!(field.dist, plain.dist);
         }
-        let doubled = DistanceField::weighted(&cells, goal, &vec![2.0; cells.nx * cells.ny]);
+        let doubled = DistanceField::weighted(&cells, goal, vec![2.0; cells.nx * cells.ny]);
         for (d2, d) in doubled.dist.iter().zip(&plain.dist) {
             assert!(d2.is_finite() == d.is_finite());
             if d.is_finite() {
@@ -559,7 +559,7 @@ mod tests {
             panic!("the descent did not reach the goal");
         };
         let plain = nearest(&DistanceField::new(&cells, goal));
-        let wide = nearest(&DistanceField::weighted(&cells, goal, &per_cell));
+        let wide = nearest(&DistanceField::weighted(&cells, goal, per_cell));
         assert!(plain < 0.4, "plain path's nearest approach {plain}");
         assert!(wide > 0.6, "clearance-cost path's nearest approach {wide}");
     }
