@@ -169,7 +169,8 @@ impl Networks for LatentNets {
     fn latents(&self, w: &Weights<'_>, rows: &Batch, t: &mut LatentTapes, err: &mut [f32]) {
         let (enc, pred) = (&self.ep.encoder, &self.ep.predictor);
         enc.forward(w.latent, &rows.obs, &mut t.enc_s, Par::Seq);
-        enc.forward(w.latent, &rows.next_obs, &mut t.enc_next, Par::Seq);
+        // the one-step pair (s, a, s₊₁), also when s' is n steps on (docs/design.md §3)
+        enc.forward(w.latent, rows.one_step_next(), &mut t.enc_next, Par::Seq);
         pred.forward(w.latent, &t.enc_s.z, &rows.act, &mut t.pred, Par::Seq);
         // e_i = Σ_j (ẑ[i, j] − z'[i, j])², column by column (the layout is (b, d))
         err.fill(0.0);
@@ -530,6 +531,41 @@ mod tests {
         // the latent networks' update never read the privileged columns; the critics' did
         assert_eq!(a.0, b.0);
         assert_ne!(a.1, b.1);
+    }
+
+    /// With n-step transitions the encoder and predictor learn from the one-step pair
+    /// `(s, a, s₊₁)`: their update reads the batch's `step_obs`, never its `s'`, and a batch
+    /// without `step_obs` is the one whose `s'` is that state.
+    #[test]
+    fn the_latent_model_learns_from_the_one_step_pair() {
+        let update = |b: &Batch| {
+            let mut agent = Itd3::new(5, 2, small(), 3, 1);
+            for _ in 0..3 {
+                agent.update(b);
+            }
+            (
+                agent.encoder_predictor().to_vec(),
+                agent.critics[0].params.clone(),
+            )
+        };
+        let one_step = batch(0);
+        let mut kept = one_step.clone();
+        kept.step_obs = one_step.next_obs.clone();
+        assert_eq!(
+            update(&kept),
+            update(&one_step),
+            "the same pairs, the same bits"
+        );
+        // s' three steps on: the critics' target moves, the latent model does not
+        let mut n_step = kept.clone();
+        n_step.next_obs = batch(1).next_obs;
+        let (base, moved) = (update(&kept), update(&n_step));
+        assert_eq!(moved.0, base.0);
+        assert_ne!(moved.1, base.1);
+        // and another one-step state does move it
+        let mut other = kept.clone();
+        other.step_obs = batch(2).next_obs;
+        assert_ne!(update(&other).0, base.0);
     }
 
     #[test]

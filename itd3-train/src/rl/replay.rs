@@ -3,7 +3,8 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-/// A ring buffer of `(s, a, r, s', terminal, horizon)` transitions, stored row by row.
+/// A ring buffer of `(s, a, r, s', terminal, horizon)` transitions, stored row by row, and,
+/// for n-step transitions, the state one step after `s`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ReplayBuffer {
     capacity: usize,
@@ -19,6 +20,30 @@ pub struct ReplayBuffer {
     /// Steps from `s` to `s'`: 1, or up to `n` with n-step returns, where `r` is the
     /// discounted sum of their rewards and the target bootstraps with `γ^horizon`.
     horizon: Vec<f32>,
+    /// The state one step after `s`, kept only by a buffer built with
+    /// [`ReplayBuffer::with_step_states`] (empty otherwise, where `s'` is that state): the
+    /// one-step pair `(s, a, s₊₁)` a latent model of the dynamics learns from.
+    step_obs: Vec<f32>,
+    keeps_step_states: bool,
+}
+
+/// One transition as stored and read back.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Transition<'a> {
+    /// `s`.
+    pub obs: &'a [f32],
+    /// `a`.
+    pub act: &'a [f32],
+    /// `r`: the discounted sum of the rewards of its `horizon` steps.
+    pub rew: f32,
+    /// `s'`, `horizon` steps after `s`.
+    pub next_obs: &'a [f32],
+    /// The state one step after `s` (`s'` itself when `horizon` is 1).
+    pub step_obs: &'a [f32],
+    /// True where `s'` is terminal (goal or collision).
+    pub terminal: bool,
+    /// Steps from `s` to `s'`.
+    pub horizon: u32,
 }
 
 /// A sampled minibatch, every field column-major `(B, width)`.
@@ -38,6 +63,9 @@ pub struct Batch {
     pub terminal: Vec<f32>,
     /// Steps from `s` to `s'`: `(B)`, 1 unless n-step returns.
     pub horizon: Vec<f32>,
+    /// The state one step after `s`: `(B, n)` when sampled from a buffer that keeps it
+    /// (n-step returns), empty otherwise; [`Batch::one_step_next`] reads either.
+    pub step_obs: Vec<f32>,
 }
 
 impl Batch {
@@ -51,6 +79,17 @@ impl Batch {
             next_obs: vec![0.0; rows * obs_dim],
             terminal: vec![0.0; rows],
             horizon: vec![1.0; rows],
+            step_obs: Vec::new(),
+        }
+    }
+
+    /// The state one step after each `s`, `(B, n)`: the batch's own column of them when it has
+    /// one (n-step transitions), else `s'`.
+    pub fn one_step_next(&self) -> &[f32] {
+        if self.step_obs.is_empty() {
+            &self.next_obs
+        } else {
+            &self.step_obs
         }
     }
 }
@@ -80,6 +119,9 @@ impl Batch {
         copy(&self.next_obs, &mut dst.next_obs);
         copy(&self.terminal, &mut dst.terminal);
         copy(&self.horizon, &mut dst.horizon);
+        dst.step_obs
+            .resize(self.step_obs.len() / rows.max(1) * part, 0.0);
+        copy(&self.step_obs, &mut dst.step_obs);
     }
 }
 
@@ -113,6 +155,17 @@ impl ReplayBuffer {
             next_obs: Vec::new(),
             terminal: Vec::new(),
             horizon: Vec::new(),
+            step_obs: Vec::new(),
+            keeps_step_states: false,
+        }
+    }
+
+    /// The same buffer, keeping each transition's state one step after `s` as well (for
+    /// n-step transitions, whose `s'` is further on).
+    pub fn with_step_states(self) -> Self {
+        Self {
+            keeps_step_states: true,
+            ..self
         }
     }
 
@@ -126,63 +179,73 @@ impl ReplayBuffer {
         self.rew.is_empty()
     }
 
-    /// Stores a transition `horizon` steps long (1 for a single step), overwriting the oldest
-    /// once full.
-    pub fn push(
-        &mut self,
-        obs: &[f32],
-        act: &[f32],
-        rew: f32,
-        next_obs: &[f32],
-        terminal: bool,
-        horizon: u32,
-    ) {
+    /// Stores a transition, overwriting the oldest once full. Its `step_obs` is kept only by a
+    /// buffer [`with_step_states`](Self::with_step_states).
+    pub fn push(&mut self, t: Transition<'_>) {
         let (n, m) = (self.obs_dim, self.act_dim);
-        let t = if terminal { 1.0 } else { 0.0 };
-        let h = horizon as f32;
+        let terminal = if t.terminal { 1.0 } else { 0.0 };
+        let h = t.horizon as f32;
         if self.len() < self.capacity {
-            self.obs.extend_from_slice(&obs[..n]);
-            self.act.extend_from_slice(&act[..m]);
-            self.rew.push(rew);
-            self.next_obs.extend_from_slice(&next_obs[..n]);
-            self.terminal.push(t);
+            self.obs.extend_from_slice(&t.obs[..n]);
+            self.act.extend_from_slice(&t.act[..m]);
+            self.rew.push(t.rew);
+            self.next_obs.extend_from_slice(&t.next_obs[..n]);
+            self.terminal.push(terminal);
             self.horizon.push(h);
+            if self.keeps_step_states {
+                self.step_obs.extend_from_slice(&t.step_obs[..n]);
+            }
         } else {
             let i = self.next;
-            self.obs[i * n..(i + 1) * n].copy_from_slice(&obs[..n]);
-            self.act[i * m..(i + 1) * m].copy_from_slice(&act[..m]);
-            self.rew[i] = rew;
-            self.next_obs[i * n..(i + 1) * n].copy_from_slice(&next_obs[..n]);
-            self.terminal[i] = t;
+            self.obs[i * n..(i + 1) * n].copy_from_slice(&t.obs[..n]);
+            self.act[i * m..(i + 1) * m].copy_from_slice(&t.act[..m]);
+            self.rew[i] = t.rew;
+            self.next_obs[i * n..(i + 1) * n].copy_from_slice(&t.next_obs[..n]);
+            self.terminal[i] = terminal;
             self.horizon[i] = h;
+            if self.keeps_step_states {
+                self.step_obs[i * n..(i + 1) * n].copy_from_slice(&t.step_obs[..n]);
+            }
         }
         self.next = (self.next + 1) % self.capacity;
     }
 
-    /// Transition `i` in the order stored (before the ring wraps): `(s, a, r, s', terminal,
-    /// horizon)`.
+    /// Transition `i` in the order stored (before the ring wraps).
     #[cfg(test)]
-    pub fn transition(&self, i: usize) -> (&[f32], &[f32], f32, &[f32], bool, u32) {
+    pub fn transition(&self, i: usize) -> Transition<'_> {
         let (n, m) = (self.obs_dim, self.act_dim);
-        (
-            &self.obs[i * n..(i + 1) * n],
-            &self.act[i * m..(i + 1) * m],
-            self.rew[i],
-            &self.next_obs[i * n..(i + 1) * n],
-            self.terminal[i] == 1.0,
-            self.horizon[i] as u32,
-        )
+        let next_obs = &self.next_obs[i * n..(i + 1) * n];
+        Transition {
+            obs: &self.obs[i * n..(i + 1) * n],
+            act: &self.act[i * m..(i + 1) * m],
+            rew: self.rew[i],
+            next_obs,
+            step_obs: if self.keeps_step_states {
+                &self.step_obs[i * n..(i + 1) * n]
+            } else {
+                next_obs
+            },
+            terminal: self.terminal[i] == 1.0,
+            horizon: self.horizon[i] as u32,
+        }
     }
 
-    /// Fills `batch` with transitions drawn uniformly with replacement. The buffer must not be
-    /// empty.
+    /// Fills `batch` with transitions drawn uniformly with replacement, and its `step_obs`
+    /// when this buffer keeps them. The buffer must not be empty.
     pub fn sample(&self, rng: &mut impl Rng, batch: &mut Batch) {
         let (n, m, rows) = (self.obs_dim, self.act_dim, batch.rows);
+        let steps = if self.keeps_step_states { rows * n } else { 0 };
+        batch.step_obs.resize(steps, 0.0);
         for b in 0..rows {
             let i = rng.random_range(0..self.len());
             for j in 0..n {
                 batch.obs[j * rows + b] = self.obs[i * n + j];
                 batch.next_obs[j * rows + b] = self.next_obs[i * n + j];
+            }
+            if self.keeps_step_states {
+                for j in 0..n {
+                    batch.step_obs[j * rows + b] = self.step_obs[i * n + j];
+                }
             }
             for j in 0..m {
                 batch.act[j * rows + b] = self.act[i * m + j];
@@ -205,7 +268,16 @@ mod tests {
         let mut rb = ReplayBuffer::new(3, 2, 1);
         for k in 0..5 {
             let v = k as f32;
-            rb.push(&[v, v], &[v], v, &[v + 0.5, v + 0.5], k % 2 == 0, 1);
+            let next = [v + 0.5, v + 0.5];
+            rb.push(Transition {
+                obs: &[v, v],
+                act: &[v],
+                rew: v,
+                next_obs: &next,
+                step_obs: &next,
+                terminal: k % 2 == 0,
+                horizon: 1,
+            });
         }
         assert_eq!(rb.len(), 3);
         let mut rews = rb.rew.clone();
@@ -213,23 +285,39 @@ mod tests {
         assert_eq!(rews, vec![2.0, 3.0, 4.0]);
     }
 
-    #[test]
-    fn batches_are_column_major_and_consistent() {
+    /// A buffer of 50 transitions whose every value is derived from its index `v`, with the
+    /// state one step on `(v + 0.5, −v, 1)` where it keeps it.
+    fn filled(keeps_step_states: bool) -> ReplayBuffer {
         let mut rb = ReplayBuffer::new(100, 3, 2);
+        if keeps_step_states {
+            rb = rb.with_step_states();
+        }
         for k in 0..50 {
             let v = k as f32;
-            rb.push(
-                &[v, 10.0 + v, 20.0 + v],
-                &[-v, v],
-                v,
-                &[v + 1.0, 0.0, 0.0],
-                k == 7,
-                1 + k % 3,
-            );
+            rb.push(Transition {
+                obs: &[v, 10.0 + v, 20.0 + v],
+                act: &[-v, v],
+                rew: v,
+                next_obs: &[v + 1.0, 0.0, 0.0],
+                step_obs: &[v + 0.5, -v, 1.0],
+                terminal: k == 7,
+                horizon: 1 + k % 3,
+            });
         }
+        rb
+    }
+
+    #[test]
+    fn batches_are_column_major_and_consistent() {
+        let rb = filled(false);
         let mut rng = StdRng::seed_from_u64(0);
         let mut batch = Batch::new(16, 3, 2);
         rb.sample(&mut rng, &mut batch);
+        assert!(
+            batch.step_obs.is_empty(),
+            "a one-step buffer keeps no step states"
+        );
+        assert_eq!(batch.one_step_next(), batch.next_obs);
         for b in 0..16 {
             let v = batch.rew[b];
             assert_eq!(batch.obs[b], v);
@@ -255,6 +343,33 @@ mod tests {
         let mut again = Batch::new(16, 3, 2);
         rb.sample(&mut StdRng::seed_from_u64(0), &mut again);
         assert_eq!(batch.rew, again.rew);
+    }
+
+    /// A buffer for n-step transitions keeps the state one step after `s` beside `s'`, samples
+    /// it into the same rows (with the same draws as a buffer without it), and a shard copies it.
+    #[test]
+    fn step_states_are_kept_sampled_and_sharded() {
+        let rb = filled(true);
+        assert_eq!(rb.transition(3).step_obs, [3.5, -3.0, 1.0]);
+        assert_eq!(rb.transition(3).next_obs, [4.0, 0.0, 0.0]);
+        let mut batch = Batch::new(16, 3, 2);
+        rb.sample(&mut StdRng::seed_from_u64(0), &mut batch);
+        let mut plain = Batch::new(16, 3, 2);
+        filled(false).sample(&mut StdRng::seed_from_u64(0), &mut plain);
+        assert_eq!(batch.rew, plain.rew, "the same draws");
+        assert_eq!(batch.next_obs, plain.next_obs);
+        for b in 0..16 {
+            let v = batch.rew[b];
+            assert_eq!(batch.step_obs[b], v + 0.5);
+            assert_eq!(batch.step_obs[16 + b], -v);
+            assert_eq!(batch.step_obs[32 + b], 1.0);
+        }
+        assert_eq!(batch.one_step_next(), batch.step_obs);
+        let mut shard = Batch::new(5, 3, 2);
+        batch.copy_rows_into(4, &mut shard);
+        for b in 0..5 {
+            assert_eq!(shard.step_obs[5 + b], batch.step_obs[16 + 4 + b]);
+        }
     }
 
     #[test]

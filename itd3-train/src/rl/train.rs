@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::{Env, Outcome};
 use crate::rl::agent::{Agent, UpdateStats};
 use crate::rl::eval::{evaluate, EvalReport};
-use crate::rl::replay::{Batch, ReplayBuffer};
+use crate::rl::replay::{Batch, ReplayBuffer, Transition};
 use crate::rl::seeds::{self, EpisodeSet, Stream};
 
 /// Standard deviation of the Gaussian exploration noise unless a run says otherwise: 0.1, TD3's
@@ -224,7 +224,16 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
             state.wall_seconds_before = last.wall_seconds;
         }
         let (n, m) = (env.obs_dim(), env.act_dim());
-        let replay = replay.unwrap_or_else(|| ReplayBuffer::new(cfg.replay_capacity, n, m));
+        // n-step transitions keep the state one step on too, for the latent model's one-step
+        // pairs (docs/design.md §3)
+        let replay = replay.unwrap_or_else(|| {
+            let fresh = ReplayBuffer::new(cfg.replay_capacity, n, m);
+            if cfg.n_step > 1 {
+                fresh.with_step_states()
+            } else {
+                fresh
+            }
+        });
         let batch = Batch::new(agent.batch_size(), n, m);
         let mut t = Self {
             cfg,
@@ -271,14 +280,20 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
             for (j, p) in steps.enumerate() {
                 ret += gamma.powi(j as i32 + 1) * p.rew;
             }
-            self.replay.push(
-                &first.obs,
-                &first.act,
-                ret,
-                &self.next_obs,
-                terminated,
-                horizon as u32,
-            );
+            // the state one step after the first: the next pending step's, or the newest
+            let step_obs = match self.pending.get(1) {
+                Some(second) if horizon > 1 => &second.obs,
+                _ => &self.next_obs,
+            };
+            self.replay.push(Transition {
+                obs: &first.obs,
+                act: &first.act,
+                rew: ret,
+                next_obs: &self.next_obs,
+                step_obs,
+                terminal: terminated,
+                horizon: horizon as u32,
+            });
             self.pending.pop_front();
         }
     }
@@ -450,8 +465,8 @@ mod tests {
 
     /// The same random-action steps stored one by one and as 3-step transitions: each 3-step
     /// transition is the three one-step ones folded, `r₀ + γ r₁ + γ² r₂` to the state three
-    /// steps on; where an episode ends sooner, it folds what is left, terminal if the episode
-    /// ended in a goal or a collision.
+    /// steps on, and keeps the state one step on; where an episode ends sooner, it folds what
+    /// is left, terminal if the episode ended in a goal or a collision.
     #[test]
     fn n_step_transitions_fold_the_one_step_ones() {
         use crate::env::world::NavWorld;
@@ -480,35 +495,42 @@ mod tests {
         let gamma = Td3Config::default().gamma;
         let mut ends = (0, 0);
         for i in 0..three.replay.len() {
-            let (s, a, r, s3, terminal, h) = three.replay.transition(i);
+            let t3 = three.replay.transition(i);
+            let h = t3.horizon;
             let steps: Vec<_> = (i..i + h as usize)
                 .map(|j| one.replay.transition(j))
                 .collect();
             let last = steps[steps.len() - 1];
             // the window's steps follow one another in one episode…
             for w in steps.windows(2) {
-                assert_eq!(w[0].3, w[1].0, "transition {i}");
+                assert_eq!(w[0].next_obs, w[1].obs, "transition {i}");
             }
             // …and it is short only where that episode ends
             if h < 3 && i + (h as usize) < one.replay.len() {
                 assert_ne!(
-                    last.3,
-                    one.replay.transition(i + h as usize).0,
+                    last.next_obs,
+                    one.replay.transition(i + h as usize).obs,
                     "transition {i}"
                 );
             }
             assert!((1..=3).contains(&h), "transition {i}: horizon {h}");
-            assert_eq!((s, a), (steps[0].0, steps[0].1), "transition {i}");
-            let mut folded = steps[0].2;
+            assert_eq!(
+                (t3.obs, t3.act),
+                (steps[0].obs, steps[0].act),
+                "transition {i}"
+            );
+            let mut folded = steps[0].rew;
             for (j, t) in steps.iter().enumerate().skip(1) {
-                folded += gamma.powi(j as i32) * t.2;
+                folded += gamma.powi(j as i32) * t.rew;
             }
-            assert_eq!(r.to_bits(), folded.to_bits(), "transition {i}");
-            assert_eq!(s3, last.3, "transition {i}");
-            assert_eq!(terminal, last.4, "transition {i}");
+            assert_eq!(t3.rew.to_bits(), folded.to_bits(), "transition {i}");
+            assert_eq!(t3.next_obs, last.next_obs, "transition {i}");
+            // the latent model's one-step pair is the first step's
+            assert_eq!(t3.step_obs, steps[0].next_obs, "transition {i}");
+            assert_eq!(t3.terminal, last.terminal, "transition {i}");
             if h < 3 {
                 ends.0 += 1;
-                ends.1 += usize::from(terminal);
+                ends.1 += usize::from(t3.terminal);
             }
         }
         // the pending steps of the episode in progress are all that is missing
