@@ -129,7 +129,13 @@ pub fn collision_cause(world: &NavWorld) -> Cause {
         let d = o.distance_to(p);
         if d < best.0 {
             let dir = (p - o.center).try_normalize(1e-9).unwrap_or(Vector2::x());
-            let kind = if o.radius < THIN_POST {
+            let at_wall_end = walls
+                .iter()
+                .any(|w| (w.from - o.center).norm() < 1e-3 || (w.to - o.center).norm() < 1e-3);
+            // a post at a wall's end (`wall_end_radius`) is that wall's end
+            let kind = if at_wall_end {
+                Cause::WallEnd
+            } else if o.radius < THIN_POST {
                 Cause::ThinPost
             } else {
                 Cause::Obstacle
@@ -463,6 +469,12 @@ mod tests {
         }]);
         let post = drive(w, Pose2::new(7.0, 1.0, 0.0), 0.0);
         assert_eq!(collision_cause(&post), Cause::ThinPost);
+        // a post at a wall's end (`wall_end_radius`) is the wall's end
+        let mut c = WorldConfig::default();
+        c.obstacles.count = 0;
+        c.wall_end_radius = 0.05;
+        let capped = drive(NavWorld::new(c).unwrap(), Pose2::new(0.5, 3.3, 0.0), 0.0);
+        assert_eq!(collision_cause(&capped), Cause::WallEnd);
         // a room corner is two faces meeting, not a free end
         let corner = drive(
             empty(),

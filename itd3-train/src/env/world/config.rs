@@ -170,6 +170,12 @@ pub struct WorldConfig {
     /// Obstacles that never move.
     #[serde(default)]
     pub fixed_obstacles: Vec<Circle>,
+    /// Radius (m) of a round post at both ends of every internal wall, generated rooms' walls
+    /// included: a real wall's end, which the LiDAR sees and the robot can hit, where a
+    /// zero-thickness segment's end is invisible to a ray that meets it end-on. 0 (the
+    /// default) adds none; at most [`MAX_WALL_END_RADIUS`].
+    #[serde(default)]
+    pub wall_end_radius: f32,
     /// Obstacles re-placed at random every episode.
     pub obstacles: ObstacleRule,
     /// Where the robot starts.
@@ -220,6 +226,10 @@ pub enum WorldError {
     },
 }
 
+/// The largest [`WorldConfig::wall_end_radius`] (m): a post that wide is a thick pillar, not a
+/// wall's end.
+pub const MAX_WALL_END_RADIUS: f32 = 0.25;
+
 /// Gap (m) beyond the robot's radius that a start or goal region must offer somewhere.
 pub(crate) const REGION_CLEARANCE: f32 = 0.05;
 
@@ -269,6 +279,7 @@ impl Default for WorldConfig {
                 Segment::new([4.0, 6.7], [8.0, 6.7]),
             ],
             fixed_obstacles: Vec::new(),
+            wall_end_radius: 0.0,
             obstacles: ObstacleRule {
                 count: 6,
                 radius_min: 0.15,
@@ -381,16 +392,18 @@ impl WorldConfig {
         }
     }
 
-    /// The file's own room as a layout.
+    /// The file's own room as a layout, with its wall-end posts.
     pub fn layout(&self) -> Layout {
-        Layout {
+        let mut layout = Layout {
             room: self.room,
             walls: self.all_walls(),
             fixed: self.fixed_obstacles.clone(),
             obstacles: self.obstacles,
             start: self.start,
             goal: self.goal,
-        }
+        };
+        layout.add_wall_end_posts(self.wall_end_radius);
+        layout
     }
 
     /// The four walls of the room followed by the internal walls.
@@ -430,6 +443,16 @@ impl WorldConfig {
                     ));
                 }
             }
+        }
+        check("wall_end_radius", self.wall_end_radius, 0.0, true)?;
+        if self.wall_end_radius > MAX_WALL_END_RADIUS {
+            return Err(invalid(
+                "wall_end_radius",
+                format!(
+                    "at most {MAX_WALL_END_RADIUS} m, got {}",
+                    self.wall_end_radius
+                ),
+            ));
         }
         for (i, c) in self.fixed_obstacles.iter().enumerate() {
             check(

@@ -65,6 +65,24 @@ pub struct Layout {
     pub goal: Region,
 }
 
+impl Layout {
+    /// The index in [`Layout::walls`] of the first internal wall (the room's four come first).
+    const FIRST_INTERNAL_WALL: usize = 4;
+
+    /// Adds a fixed post of `radius` at both ends of every internal wall (none for 0): what
+    /// [`WorldConfig::wall_end_radius`](super::WorldConfig::wall_end_radius) asks for.
+    pub fn add_wall_end_posts(&mut self, radius: f32) {
+        if radius <= 0.0 {
+            return;
+        }
+        let ends = self.walls[Self::FIRST_INTERNAL_WALL.min(self.walls.len())..]
+            .iter()
+            .flat_map(|w| [w.from, w.to]);
+        let posts: Vec<Circle> = ends.map(|center| Circle { center, radius }).collect();
+        self.fixed.extend(posts);
+    }
+}
+
 /// Gap (m) kept between the generated structure and the room's walls, so it never seals a part
 /// of the room off by itself.
 const END_GAP: f32 = 1.0;

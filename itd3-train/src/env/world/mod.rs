@@ -475,7 +475,9 @@ impl Env for NavWorld {
         self.rng = StdRng::seed_from_u64(seed);
         self.layout = match self.config.generator {
             Some(g) if self.rng.random::<f32>() < g.share => {
-                g.generate(&mut self.rng, self.config.robot.radius)
+                let mut room = g.generate(&mut self.rng, self.config.robot.radius);
+                room.add_wall_end_posts(self.config.wall_end_radius);
+                room
             }
             _ => self.base.clone(),
         };

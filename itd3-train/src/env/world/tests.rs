@@ -228,6 +228,8 @@ fn every_world_file_error_names_the_field() {
             err_of(|c| c.walls.push(Segment::new([1.0, 1.0], [11.0, 1.0]))),
             "walls[2].to",
         ),
+        (err_of(|c| c.wall_end_radius = -0.01), "wall_end_radius"),
+        (err_of(|c| c.wall_end_radius = 0.3), "wall_end_radius"),
         (
             err_of(|c| {
                 c.fixed_obstacles.push(Circle {
@@ -401,6 +403,63 @@ fn a_thin_post_between_two_bin_centres_shows_in_the_binned_scan() {
     w.set_obstacles(&[post]);
     w.set_scene(pose, goal, &mut obs);
     assert_eq!(obs[0], 1.0);
+}
+
+/// A ray along a zero-thickness wall's line never meets its end; with `wall_end_radius` a post
+/// at each end of every internal wall shows in the scan, stops the robot, and is put at the
+/// walls of generated rooms too.
+#[test]
+fn wall_end_posts_show_end_on_and_are_hit() {
+    // the default world's wall y = 3.3 runs from x = 2 to 6; the robot looks along its line
+    let pose = Pose2::new(0.5, 3.3, 0.0);
+    let goal = Point2::new(9.0, 9.0);
+    let world = |radius: f32| {
+        let mut c = WorldConfig::default();
+        c.obstacles.count = 0;
+        c.wall_end_radius = radius;
+        NavWorld::new(c).unwrap()
+    };
+    let mut obs = buf(&world(0.0));
+    let mut bare = world(0.0);
+    bare.set_scene(pose, goal, &mut obs);
+    assert_eq!(obs[0], 1.0, "the wall's end is invisible end-on");
+    let mut capped = world(0.05);
+    capped.set_scene(pose, goal, &mut obs);
+    assert!((obs[0] - 1.45 / 3.5).abs() < 1e-5, "bin 0 reads {}", obs[0]);
+    // two posts for each of the two internal walls, none for the room's own
+    assert_eq!(capped.obstacles().len(), 4);
+    // passing 22 cm from the wall's line clears a bare end (the body's radius is 20 cm) and
+    // hits a 5 cm post
+    let past_the_end = |mut w: NavWorld| {
+        let mut obs = buf(&w);
+        w.set_scene(Pose2::new(0.5, 3.52, 0.0), goal, &mut obs);
+        (0..30).find_map(|_| {
+            let out = w.step(&[1.0, 0.0], &mut obs);
+            out.done().then_some(out.outcome)
+        })
+    };
+    assert_eq!(past_the_end(world(0.0)), None);
+    assert_eq!(past_the_end(world(0.05)), Some(Outcome::Collision));
+    // generated rooms get them too
+    let c = WorldConfig {
+        wall_end_radius: 0.05,
+        ..WorldConfig::generated()
+    };
+    let mut w = NavWorld::new(c).unwrap();
+    for seed in 0..20 {
+        w.reset(seed, &mut obs);
+        let internal = &w.walls()[4..];
+        for end in internal.iter().flat_map(|s| [s.from, s.to]) {
+            assert!(
+                w.obstacles()
+                    .iter()
+                    .any(|o| o.center == end && o.radius == 0.05),
+                "seed {seed}: no post at ({}, {})",
+                end.x,
+                end.y
+            );
+        }
+    }
 }
 
 #[test]
