@@ -173,7 +173,7 @@ pub struct WorldConfig {
     /// Radius (m) of a round post at both ends of every internal wall, generated rooms' walls
     /// included: a real wall's end, which the LiDAR sees and the robot can hit, where a
     /// zero-thickness segment's end is invisible to a ray that meets it end-on. 0 (the
-    /// default) adds none; at most [`MAX_WALL_END_RADIUS`].
+    /// default) adds none; at most 0.25 m.
     #[serde(default)]
     pub wall_end_radius: f32,
     /// Obstacles re-placed at random every episode.
@@ -228,7 +228,7 @@ pub enum WorldError {
 
 /// The largest [`WorldConfig::wall_end_radius`] (m): a post that wide is a thick pillar, not a
 /// wall's end.
-pub const MAX_WALL_END_RADIUS: f32 = 0.25;
+pub(crate) const MAX_WALL_END_RADIUS: f32 = 0.25;
 
 /// Gap (m) beyond the robot's radius that a start or goal region must offer somewhere.
 pub(crate) const REGION_CLEARANCE: f32 = 0.05;
