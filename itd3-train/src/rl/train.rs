@@ -280,11 +280,9 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
             for (j, p) in steps.enumerate() {
                 ret += gamma.powi(j as i32 + 1) * p.rew;
             }
-            // the state one step after the first: the next pending step's, or the newest
-            let step_obs = match self.pending.get(1) {
-                Some(second) if horizon > 1 => &second.obs,
-                _ => &self.next_obs,
-            };
+            // the state one step after the first: the window's second step's, or the newest
+            let second = self.pending.iter().take(horizon).nth(1);
+            let step_obs = second.map_or(&self.next_obs, |p| &p.obs);
             self.replay.push(Transition {
                 obs: &first.obs,
                 act: &first.act,

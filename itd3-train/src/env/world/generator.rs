@@ -75,11 +75,10 @@ impl Layout {
         if radius <= 0.0 {
             return;
         }
-        let ends = self.walls[Self::FIRST_INTERNAL_WALL.min(self.walls.len())..]
-            .iter()
-            .flat_map(|w| [w.from, w.to]);
-        let posts: Vec<Circle> = ends.map(|center| Circle { center, radius }).collect();
-        self.fixed.extend(posts);
+        let internal = &self.walls[Self::FIRST_INTERNAL_WALL.min(self.walls.len())..];
+        let ends = internal.iter().flat_map(|w| [w.from, w.to]);
+        self.fixed
+            .extend(ends.map(|center| Circle { center, radius }));
     }
 }
 
