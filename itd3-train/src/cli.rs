@@ -21,10 +21,10 @@ use crate::rl::seeds::EpisodeSet;
 use crate::rl::train::{LoopState, MetricsRow, Trainer};
 use crate::run::export::weight_file;
 use crate::run::{
-    create_run_dir, evaluate_file, export_both, obs_dim, read_checkpoint, read_config,
+    create_run_dir, evaluate_file, export_both, io, obs_dim, read_checkpoint, read_config,
     read_metrics, write_checkpoint, write_config, write_metrics, Algo, AnyAgent, BestPolicy,
     Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy, DEFAULT_EXPLORATION_NOISE,
-    DEFAULT_GENERATED_SHARE, DEFAULT_PROGRESS_METRIC, DEFAULT_VALUE_CLIP_EVERY,
+    DEFAULT_GENERATED_SHARE, DEFAULT_N_STEP, DEFAULT_PROGRESS_METRIC, DEFAULT_VALUE_CLIP_EVERY,
 };
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -39,8 +39,9 @@ macro_rules! out {
     }};
 }
 
-/// Validation episodes per evaluation unless a run says otherwise (`--eval-episodes`).
-const DEFAULT_EVAL_EPISODES: usize = 100;
+/// Validation episodes per evaluation unless a run says otherwise (`--eval-episodes`): with
+/// 100 the kept policy was often not the best one (docs/design.md §2).
+const DEFAULT_EVAL_EPISODES: usize = 500;
 
 /// Environment steps of a run unless `--steps` says otherwise, for `train` and `compare` alike
 /// (so a comparison's runs are the default command's recipe).
@@ -212,13 +213,19 @@ struct TrainArgs {
     privileged_critic: bool,
     /// Steps per stored transition: n-step returns (ours), the discounted sum of `n` rewards
     /// and a target that bootstraps `n` steps on; 1 is the paper's one-step target.
-    #[arg(long, default_value_t = 1, value_parser = n_step)]
+    #[arg(long, default_value_t = DEFAULT_N_STEP, value_parser = n_step)]
     n_step: usize,
     /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
     /// an existing run directory is never overwritten.
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Continue the run in this directory from its checkpoint (other flags are ignored).
+    /// Also write the policy of every evaluation, `policies/step-NNNNNNN.itd3` (f32), to
+    /// study or pick checkpoints yourself (the kept one is `policy.itd3`); applies with
+    /// --resume and --config too.
+    #[arg(long)]
+    snapshots: bool,
+    /// Continue the run in this directory from its checkpoint (other flags but --snapshots and
+    /// --quiet are ignored).
     #[arg(long, conflicts_with = "config")]
     resume: Option<PathBuf>,
     /// With --resume: first raise the run's total steps to this many (a finished run then
@@ -226,7 +233,8 @@ struct TrainArgs {
     #[arg(long, requires = "resume")]
     extend_to: Option<usize>,
     /// Train the run this configuration file describes (a run directory's config.toml, to
-    /// rerun it exactly or with edited hyper-parameters); only --out and --quiet still apply.
+    /// rerun it exactly or with edited hyper-parameters); only --out, --snapshots and --quiet
+    /// still apply.
     #[arg(long)]
     config: Option<PathBuf>,
     /// No progress bar (for logs).
@@ -336,6 +344,10 @@ struct CompareArgs {
     /// Train every run with a privileged critic (as `train --privileged-critic`).
     #[arg(long)]
     privileged_critic: bool,
+    /// Steps per stored transition (as `train --n-step`; 1 for the runs trained before 8 was
+    /// the default).
+    #[arg(long, default_value_t = DEFAULT_N_STEP, value_parser = n_step)]
+    n_step: usize,
     /// Name of the README section to write (default: WORLD-PRESET, with `-share<S>` for a
     /// non-default training mix).
     #[arg(long, requires = "readme")]
@@ -522,15 +534,28 @@ fn train(args: TrainArgs) -> Result<(RunDir, EvalReport), RunError> {
         .num_threads(cfg.threads)
         .build()
         .map_err(|e| RunError::Run(format!("cannot start {} threads: {e}", cfg.threads)))?;
-    pool.install(|| run_training(&dir, &cfg, checkpoint, args.quiet))
+    let output = Output {
+        quiet: args.quiet,
+        snapshots: args.snapshots,
+    };
+    pool.install(|| run_training(&dir, &cfg, checkpoint, output))
         .map(|report| (dir, report))
+}
+
+/// What a training run writes besides its run directory's usual files.
+#[derive(Clone, Copy)]
+struct Output {
+    /// No progress bar; a log line per evaluation instead.
+    quiet: bool,
+    /// The policy of every evaluation as a weight file (`train --snapshots`).
+    snapshots: bool,
 }
 
 fn run_training(
     dir: &RunDir,
     cfg: &RunConfig,
     checkpoint: Option<Checkpoint>,
-    quiet: bool,
+    Output { quiet, snapshots }: Output,
 ) -> Result<EvalReport, RunError> {
     let world =
         NavWorld::new(cfg.training_world())?.with_privileged(cfg.agent.td3.privileged_critic);
@@ -543,6 +568,10 @@ fn run_training(
         None => (None, LoopState::default(), None),
     };
     let mut trainer = Trainer::new(cfg.train, agent, world, replay, state);
+    if snapshots {
+        let policies = dir.policies();
+        std::fs::create_dir_all(&policies).map_err(io("cannot create", &policies))?;
+    }
     let bar = if quiet {
         ProgressBar::hidden()
     } else {
@@ -575,6 +604,11 @@ fn run_training(
                 log_row(dir, &row);
             }
             BestPolicy::offer(&mut best, &row, &trainer.agent);
+            if snapshots {
+                let bytes = weight_file(&trainer.agent, &cfg.world.obs_spec(), Encoding::F32)
+                    .map_err(|e| RunError::Weights(e.to_string()))?;
+                crate::run::write_atomic(&dir.snapshot(row.step), &bytes)?;
+            }
             write_metrics(&dir.metrics(), &trainer.state.metrics)?;
             let ck = Checkpoint {
                 config: cfg.clone(),
@@ -983,6 +1017,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         value_clip_every: args.value_clip_every,
         exploration_noise: args.exploration_noise,
         privileged_critic: args.privileged_critic,
+        n_step: args.n_step,
         out: Some(out.clone()),
         quiet: true,
         ..TrainArgs::default()
@@ -1158,10 +1193,6 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
         });
         let rel = format!("docs/results/{label}-success.png");
         let target = base.join(&rel);
-        let io = |what: &'static str, p: &std::path::Path| {
-            let path = p.display().to_string();
-            move |source| RunError::Io { what, path, source }
-        };
         if let Some(d) = target.parent() {
             std::fs::create_dir_all(d).map_err(io("cannot create", d))?;
         }
@@ -1375,7 +1406,10 @@ mod tests {
         };
         let cfg = run_config(&args).unwrap();
         assert_eq!(cfg.train.n_step, 8);
-        assert_eq!(run_config(&TrainArgs::default()).unwrap().train.n_step, 1);
+        assert_eq!(
+            run_config(&TrainArgs::default()).unwrap().train.n_step,
+            DEFAULT_N_STEP
+        );
         for bad in ["0", "501", "x"] {
             assert!(Cli::try_parse_from(["itd3-train", "train", "--n-step", bad]).is_err());
         }
@@ -1465,6 +1499,61 @@ mod tests {
         assert_eq!(c.value_clip_every, t.value_clip_every);
         assert_eq!(c.exploration_noise, t.exploration_noise);
         assert_eq!(c.privileged_critic, t.privileged_critic);
+        assert_eq!(c.n_step, t.n_step);
+    }
+
+    /// `train --snapshots` writes the policy of every evaluation, and the kept `policy.itd3` is
+    /// the snapshot of its step, byte for byte.
+    #[test]
+    fn snapshots_hold_every_evaluated_policy_and_the_kept_one() {
+        let dir = std::env::temp_dir().join(format!("itd3-snapshots-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut cfg = RunConfig::new(Algo::Itd3, PresetName::Compact, WorldConfig::default());
+        cfg.threads = 1;
+        cfg.agent.td3.hidden = 16;
+        cfg.agent.td3.batch_size = 32;
+        cfg.agent.latent = 8;
+        cfg.train.total_steps = 1_200;
+        cfg.train.warmup_steps = 300;
+        cfg.train.eval_every = 400;
+        cfg.train.eval_episodes = 2;
+        cfg.final_eval_episodes = 2;
+        let config = dir.join("tiny.toml");
+        std::fs::write(&config, toml::to_string(&cfg).unwrap()).unwrap();
+        let run = dir.join("run");
+        let cli = Cli::try_parse_from([
+            "itd3-train".as_ref(),
+            "train".as_ref(),
+            "--config".as_ref(),
+            config.as_os_str(),
+            "--out".as_ref(),
+            run.as_os_str(),
+            "--snapshots".as_ref(),
+            "--quiet".as_ref(),
+        ] as [&std::ffi::OsStr; 8])
+        .expect("arguments parse");
+        let Some(Command::Train(args)) = cli.command else {
+            panic!("not a train command");
+        };
+        train(args).expect("tiny run");
+        let rd = RunDir(run);
+        let steps: Vec<usize> = read_metrics(&rd.metrics())
+            .unwrap()
+            .iter()
+            .map(|p| p.step)
+            .collect();
+        assert_eq!(steps, [400, 800, 1_200]);
+        let read = |p: PathBuf| std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        for &step in &steps {
+            let bytes = read(rd.snapshot(step));
+            itd3_core::WeightFile::decode(&bytes).expect("a snapshot is a weight file");
+        }
+        assert_eq!(std::fs::read_dir(rd.policies()).unwrap().count(), steps.len());
+        assert_ne!(read(rd.snapshot(400)), read(rd.snapshot(1_200)), "learning moved the policy");
+        let kept = read_checkpoint(&rd.checkpoint()).unwrap().best.unwrap().step;
+        assert_eq!(read(rd.weights(Encoding::F32)), read(rd.snapshot(kept)));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// `eval --world all` tests on the default world, the generated test set and every example

@@ -47,6 +47,11 @@ pub const DEFAULT_PROGRESS_METRIC: ProgressMetric = ProgressMetric::Geodesic;
 /// which is what `--value-clip-every 250` gives (docs/design.md §3).
 pub const DEFAULT_VALUE_CLIP_EVERY: usize = 0;
 
+/// Steps per stored transition unless a run says otherwise: 8-step returns (ours; the paper's
+/// target is one-step, `--n-step 1`). Measured in the README: far fewer collisions in rooms
+/// never trained on, at the same success (docs/design.md §3).
+pub const DEFAULT_N_STEP: usize = 8;
+
 /// The longest n-step return a run may ask for (`train.n_step`): past a few hundred steps
 /// the "return" is a whole episode's and the pending window a whole episode's states.
 pub const MAX_N_STEP: usize = 500;
@@ -143,6 +148,10 @@ impl RunConfig {
         agent.intrinsic_max_decay = crate::rl::itd3::DECAYING_MAX;
         world.reward.progress_metric = DEFAULT_PROGRESS_METRIC;
         agent.td3.value_clip_every = DEFAULT_VALUE_CLIP_EVERY;
+        let train = TrainConfig {
+            n_step: DEFAULT_N_STEP,
+            ..TrainConfig::default()
+        };
         match algo {
             Algo::Itd3NoIntrinsic => agent.beta = 0.0,
             Algo::Itd3NoMmd => agent.lambda = 0.0,
@@ -154,7 +163,7 @@ impl RunConfig {
             preset,
             threads: 2,
             final_eval_episodes: 1000,
-            train: TrainConfig::default(),
+            train,
             agent,
             world,
             train_generator: Some(GeneratorConfig {
@@ -370,7 +379,8 @@ pub enum RunError {
     Exists(String),
 }
 
-fn io<'p>(what: &'static str, path: &'p Path) -> impl FnOnce(std::io::Error) -> RunError + 'p {
+/// Maps an I/O error on `path` to [`RunError::Io`].
+pub(crate) fn io<'p>(what: &'static str, path: &'p Path) -> impl FnOnce(std::io::Error) -> RunError + 'p {
     move |source| RunError::Io {
         what,
         path: path.display().to_string(),
@@ -557,6 +567,14 @@ impl RunDir {
     /// `plots/`.
     pub fn plots(&self) -> PathBuf {
         self.0.join("plots")
+    }
+    /// `policies/`: the policy of every evaluation (`train --snapshots`).
+    pub fn policies(&self) -> PathBuf {
+        self.0.join("policies")
+    }
+    /// `policies/step-NNNNNNN.itd3`: the f32 policy evaluated at `step`.
+    pub fn snapshot(&self, step: usize) -> PathBuf {
+        self.policies().join(format!("step-{step:07}.itd3"))
     }
 }
 
