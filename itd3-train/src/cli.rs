@@ -1544,14 +1544,26 @@ mod tests {
             .map(|p| p.step)
             .collect();
         assert_eq!(steps, [400, 800, 1_200]);
-        let read = |p: PathBuf| std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        let read =
+            |p: PathBuf| std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
         for &step in &steps {
             let bytes = read(rd.snapshot(step));
             itd3_core::WeightFile::decode(&bytes).expect("a snapshot is a weight file");
         }
-        assert_eq!(std::fs::read_dir(rd.policies()).unwrap().count(), steps.len());
-        assert_ne!(read(rd.snapshot(400)), read(rd.snapshot(1_200)), "learning moved the policy");
-        let kept = read_checkpoint(&rd.checkpoint()).unwrap().best.unwrap().step;
+        assert_eq!(
+            std::fs::read_dir(rd.policies()).unwrap().count(),
+            steps.len()
+        );
+        assert_ne!(
+            read(rd.snapshot(400)),
+            read(rd.snapshot(1_200)),
+            "learning moved the policy"
+        );
+        let kept = read_checkpoint(&rd.checkpoint())
+            .unwrap()
+            .best
+            .unwrap()
+            .step;
         assert_eq!(read(rd.weights(Encoding::F32)), read(rd.snapshot(kept)));
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -380,7 +380,10 @@ pub enum RunError {
 }
 
 /// Maps an I/O error on `path` to [`RunError::Io`].
-pub(crate) fn io<'p>(what: &'static str, path: &'p Path) -> impl FnOnce(std::io::Error) -> RunError + 'p {
+pub(crate) fn io<'p>(
+    what: &'static str,
+    path: &'p Path,
+) -> impl FnOnce(std::io::Error) -> RunError + 'p {
     move |source| RunError::Io {
         what,
         path: path.display().to_string(),
