@@ -1509,14 +1509,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("itd3-snapshots-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
-        let mut cfg = RunConfig::new(Algo::Itd3, PresetName::Compact, WorldConfig::default());
-        cfg.threads = 1;
-        cfg.agent.td3.hidden = 16;
-        cfg.agent.td3.batch_size = 32;
-        cfg.agent.latent = 8;
-        cfg.train.total_steps = 1_200;
-        cfg.train.warmup_steps = 300;
-        cfg.train.eval_every = 400;
+        let mut cfg = crate::run::tiny_config_for_tests();
         cfg.train.eval_episodes = 2;
         cfg.final_eval_episodes = 2;
         let config = dir.join("tiny.toml");

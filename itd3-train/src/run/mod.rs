@@ -784,6 +784,22 @@ pub fn write_config(path: &Path, cfg: &RunConfig) -> Result<(), RunError> {
     write_atomic(path, text.as_bytes())
 }
 
+/// A run of ITD3 small enough for unit tests: 1,200 steps of 16-wide networks on one thread,
+/// evaluated every 400 steps on one episode.
+#[cfg(test)]
+pub(crate) fn tiny_config_for_tests() -> RunConfig {
+    let mut cfg = RunConfig::new(Algo::Itd3, PresetName::Compact, WorldConfig::default());
+    cfg.threads = 1;
+    cfg.agent.td3.hidden = 16;
+    cfg.agent.td3.batch_size = 32;
+    cfg.agent.latent = 8;
+    cfg.train.total_steps = 1_200;
+    cfg.train.warmup_steps = 300;
+    cfg.train.eval_every = 400;
+    cfg.train.eval_episodes = 1;
+    cfg
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -961,19 +977,6 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
-    fn tiny_config() -> RunConfig {
-        let mut cfg = RunConfig::new(Algo::Itd3, PresetName::Compact, WorldConfig::default());
-        cfg.threads = 1;
-        cfg.agent.td3.hidden = 16;
-        cfg.agent.td3.batch_size = 32;
-        cfg.agent.latent = 8;
-        cfg.train.total_steps = 1_200;
-        cfg.train.warmup_steps = 300;
-        cfg.train.eval_every = 400;
-        cfg.train.eval_episodes = 1;
-        cfg
-    }
-
     /// Every network's parameters, targets and optimiser moments, as bits.
     fn agent_bits(agent: &AnyAgent) -> Vec<u32> {
         let s = agent.snapshot();
@@ -1037,7 +1040,7 @@ mod tests {
     fn a_run_killed_mid_episode_and_resumed_ends_with_the_same_weights_bit_for_bit() {
         // n-step returns: the checkpoint must carry the episode's pending steps too
         for (algo, threads, n_step) in [(Algo::Itd3, 2, 1), (Algo::Td3, 1, 1), (Algo::Td3, 1, 5)] {
-            let mut cfg = tiny_config();
+            let mut cfg = tiny_config_for_tests();
             cfg.algo = algo;
             cfg.threads = threads;
             cfg.train.n_step = n_step;
@@ -1072,7 +1075,7 @@ mod tests {
 
     #[test]
     fn a_checkpoint_round_trip_resumes_where_the_run_stopped() {
-        let cfg = tiny_config();
+        let cfg = tiny_config_for_tests();
         let world = NavWorld::new(cfg.world.clone()).unwrap();
         let n = obs_dim(&cfg.world);
         let mut t = Trainer::new(
