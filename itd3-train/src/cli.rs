@@ -170,7 +170,7 @@ struct TrainArgs {
     /// if omitted.
     #[arg(long)]
     world: Option<PathBuf>,
-    /// Environment steps to train for (the default takes about 25 minutes on 2 idle cores).
+    /// Environment steps to train for (the default takes about 24 minutes on 2 idle cores).
     #[arg(long, default_value_t = DEFAULT_STEPS, value_parser = count)]
     steps: usize,
     /// Run seed (weights, exploration, training episodes).
