@@ -22,9 +22,10 @@ use crate::rl::train::{LoopState, MetricsRow, Trainer};
 use crate::run::export::weight_file;
 use crate::run::{
     create_run_dir, evaluate_file, export_both, io, obs_dim, read_checkpoint, read_config,
-    read_metrics, write_checkpoint, write_config, write_metrics, Algo, AnyAgent, BestPolicy,
-    Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy, DEFAULT_EXPLORATION_NOISE,
-    DEFAULT_GENERATED_SHARE, DEFAULT_N_STEP, DEFAULT_PROGRESS_METRIC, DEFAULT_VALUE_CLIP_EVERY,
+    read_metrics, world_for_weights, write_checkpoint, write_config, write_metrics, Algo, AnyAgent,
+    BestPolicy, Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy,
+    DEFAULT_EXPLORATION_NOISE, DEFAULT_GENERATED_SHARE, DEFAULT_N_STEP, DEFAULT_PROGRESS_METRIC,
+    DEFAULT_VALUE_CLIP_EVERY,
 };
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -427,6 +428,20 @@ fn load_world(path: &Option<PathBuf>) -> Result<WorldConfig, RunError> {
     })
 }
 
+/// `world` with its scan binned as the weight file's policy reads it, saying so on stderr when
+/// that differs from the world file's own `sensor.beams`.
+fn binned_for(world: &WorldConfig, weights: &[u8]) -> Result<WorldConfig, RunError> {
+    let (binned, own) = world_for_weights(world, weights)?;
+    if let Some(own) = own {
+        eprintln!(
+            "note: world `{}` says {own} observation bins; its scan is binned into the weight \
+             file's {} (as the robot's runtime bins its scan)",
+            world.name, binned.sensor.beams
+        );
+    }
+    Ok(binned)
+}
+
 /// Runs the command `cli` names; errors are printed and give a failing exit code.
 pub fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
@@ -797,6 +812,7 @@ fn eval(args: EvalArgs) -> Result<(), RunError> {
     })?;
     let mut results = Vec::with_capacity(worlds.len());
     for world in &worlds {
+        let world = &binned_for(world, &bytes)?;
         let r = match &args.failures {
             None => evaluate_file(&bytes, world, args.episodes, args.seed)?,
             Some(dir) => {
@@ -882,12 +898,12 @@ fn eval_json(r: &EvalReport) -> EvalJson {
 static INTERRUPTED: AtomicBool = AtomicBool::new(false);
 
 fn hil(args: HilArgs) -> Result<(), RunError> {
-    let world = load_world(&args.world)?;
     let weights = std::fs::read(&args.weights).map_err(|source| RunError::Io {
         what: "cannot read weight file",
         path: args.weights.display().to_string(),
         source,
     })?;
+    let world = binned_for(&load_world(&args.world)?, &weights)?;
     let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::Relaxed));
     let timeout = Duration::from_millis(args.timeout_ms);
     let episodes = args.episodes as usize;

@@ -719,6 +719,28 @@ impl Policy for RuntimePolicy<'_> {
     }
 }
 
+/// The world as a weight file's policy reads it: the world's LiDAR (its returns per turn,
+/// range, noise, dropout) binned into the file's observation bins, as a robot's runtime bins
+/// its own scan with the file's spec. The bin count belongs to the policy, not to the room
+/// (docs/design.md §1); any other difference of observation spec is still refused by
+/// [`RuntimePolicy::load`]. Returns the world and, if its bins were changed, the world's own
+/// bin count.
+pub fn world_for_weights(
+    world: &WorldConfig,
+    bytes: &[u8],
+) -> Result<(WorldConfig, Option<usize>), RunError> {
+    let file = itd3_core::weights::WeightFile::decode(bytes)
+        .map_err(|e| RunError::Weights(e.to_string()))?;
+    let beams = file.header.obs.beams;
+    let mut world = world.clone();
+    if world.sensor.beams == beams {
+        return Ok((world, None));
+    }
+    let own = std::mem::replace(&mut world.sensor.beams, beams);
+    world.validate()?;
+    Ok((world, Some(own)))
+}
+
 /// Evaluates a weight file through the runtime on held-out episodes of a world.
 pub fn evaluate_file(
     bytes: &[u8],
@@ -962,6 +984,40 @@ mod tests {
         let mut c = base.clone();
         c.world.episode.max_steps = 0;
         assert!(matches!(c.validate(), Err(RunError::World(_))));
+    }
+
+    /// A weight file's bin count decides how any world's scan is binned for it; the rest of
+    /// the world stays the world's, and a sensor that cannot feed those bins is refused.
+    #[test]
+    fn a_world_is_binned_as_the_weight_file_reads_it() {
+        let mut cfg = tiny_config_for_tests();
+        cfg.world.sensor.beams = 48;
+        let agent = AnyAgent::new(&cfg, obs_dim(&cfg.world));
+        let bytes = weight_file(&agent, &cfg.world.obs_spec(), Encoding::F32).unwrap();
+        let room = WorldConfig::from_path(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/office.toml"),
+        )
+        .unwrap();
+        assert_eq!(room.sensor.beams, 24);
+        let (binned, own) = world_for_weights(&room, &bytes).unwrap();
+        assert_eq!(own, Some(24));
+        let mut expected = room.clone();
+        expected.sensor.beams = 48;
+        assert_eq!(binned, expected);
+        assert!(RuntimePolicy::load(&bytes, &room.obs_spec()).is_err());
+        let r = evaluate_file(&bytes, &binned, 2, 7).unwrap();
+        assert_eq!(r.episodes, 2);
+        assert_eq!(world_for_weights(&binned, &bytes).unwrap(), (binned, None));
+        let mut one_ray_per_bin = room.clone();
+        one_ray_per_bin.sensor.rays = 24;
+        assert!(matches!(
+            world_for_weights(&one_ray_per_bin, &bytes),
+            Err(RunError::World(_))
+        ));
+        assert!(matches!(
+            world_for_weights(&room, &bytes[..bytes.len() / 2]),
+            Err(RunError::Weights(_))
+        ));
     }
 
     #[test]
