@@ -25,7 +25,7 @@ use crate::run::{
     read_metrics, world_for_weights, write_checkpoint, write_config, write_metrics, Algo, AnyAgent,
     BestPolicy, Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy,
     DEFAULT_EXPLORATION_NOISE, DEFAULT_GENERATED_SHARE, DEFAULT_N_STEP, DEFAULT_PROGRESS_METRIC,
-    DEFAULT_VALUE_CLIP_EVERY,
+    DEFAULT_TRAINING_EPISODE_STEPS, DEFAULT_VALUE_CLIP_EVERY,
 };
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -216,6 +216,11 @@ struct TrainArgs {
     /// and a target that bootstraps `n` steps on; 1 is the paper's one-step target.
     #[arg(long, default_value_t = DEFAULT_N_STEP, value_parser = n_step)]
     n_step: usize,
+    /// Steps before a training or validation episode is cut short (ours: a long way round
+    /// gets finished and learnt); test episodes keep the world's own `episode.max_steps`.
+    /// 0 keeps the world's limit for training too, as the paper's protocol does.
+    #[arg(long, default_value_t = DEFAULT_TRAINING_EPISODE_STEPS, value_parser = episode_steps)]
+    training_episode_steps: usize,
     /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
     /// an existing run directory is never overwritten.
     #[arg(long)]
@@ -349,6 +354,10 @@ struct CompareArgs {
     /// the default).
     #[arg(long, default_value_t = DEFAULT_N_STEP, value_parser = n_step)]
     n_step: usize,
+    /// Training and validation episode length of every run (as `train
+    /// --training-episode-steps`; 0 for the runs trained before 1,000 was the default).
+    #[arg(long, default_value_t = DEFAULT_TRAINING_EPISODE_STEPS, value_parser = episode_steps)]
+    training_episode_steps: usize,
     /// Name of the README section to write (default: WORLD-PRESET, with `-share<S>` for a
     /// non-default training mix).
     #[arg(long, requires = "readme")]
@@ -404,6 +413,17 @@ fn count(s: &str) -> Result<usize, String> {
         Ok(0) => Err("must be at least 1".into()),
         Ok(n) => Ok(n),
         Err(e) => Err(e.to_string()),
+    }
+}
+
+/// A training episode length: 0 (the world's own) or `1..=MAX_TRAINING_EPISODE_STEPS`.
+fn episode_steps(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>().map_err(|e| e.to_string())? {
+        n if n <= crate::run::MAX_TRAINING_EPISODE_STEPS => Ok(n),
+        n => Err(format!(
+            "must be at most {}, got {n}",
+            crate::run::MAX_TRAINING_EPISODE_STEPS
+        )),
     }
 }
 
@@ -482,6 +502,8 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     cfg.train.exploration_noise = args.exploration_noise;
     cfg.agent.td3.privileged_critic = args.privileged_critic;
     cfg.train.n_step = args.n_step;
+    cfg.training_episode_steps =
+        (args.training_episode_steps != 0).then_some(args.training_episode_steps);
     cfg.train_generator = (args.generated_share != 0.0).then_some(GeneratorConfig {
         share: args.generated_share,
         ..GeneratorConfig::default()
@@ -1034,6 +1056,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         exploration_noise: args.exploration_noise,
         privileged_critic: args.privileged_critic,
         n_step: args.n_step,
+        training_episode_steps: args.training_episode_steps,
         out: Some(out.clone()),
         quiet: true,
         ..TrainArgs::default()
@@ -1516,6 +1539,7 @@ mod tests {
         assert_eq!(c.exploration_noise, t.exploration_noise);
         assert_eq!(c.privileged_critic, t.privileged_critic);
         assert_eq!(c.n_step, t.n_step);
+        assert_eq!(c.training_episode_steps, t.training_episode_steps);
     }
 
     /// `train --snapshots` writes the policy of every evaluation, and the kept `policy.itd3` is

@@ -52,6 +52,15 @@ pub const DEFAULT_VALUE_CLIP_EVERY: usize = 0;
 /// never trained on, at the same success (docs/design.md §3).
 pub const DEFAULT_N_STEP: usize = 8;
 
+/// Steps before a training or validation episode is cut short unless a run says otherwise:
+/// 1,000, twice the test episodes' 500 (ours; docs/design.md §3). A robot that needs a long
+/// way round finishes it in training and learns it; the test protocol keeps the world's own
+/// limit (`episode.max_steps`).
+pub const DEFAULT_TRAINING_EPISODE_STEPS: usize = 1000;
+
+/// The longest training episode a run may ask for (`training_episode_steps`).
+pub const MAX_TRAINING_EPISODE_STEPS: usize = 100_000;
+
 /// The longest n-step return a run may ask for (`train.n_step`): past a few hundred steps
 /// the "return" is a whole episode's and the pending window a whole episode's states.
 pub const MAX_N_STEP: usize = 500;
@@ -102,6 +111,12 @@ pub struct RunConfig {
     pub threads: usize,
     /// Held-out episodes of the final evaluation.
     pub final_eval_episodes: usize,
+    /// Steps before a training or validation episode is cut short (a truncation, as a timeout
+    /// is), in place of the world's `episode.max_steps`, which the held-out test episodes keep.
+    /// Absent: the world's own limit everywhere, as the paper's protocol and every run before
+    /// this field have it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub training_episode_steps: Option<usize>,
     /// The loop.
     pub train: TrainConfig,
     /// Hyper-parameters (TD3 uses its `td3` part).
@@ -163,6 +178,7 @@ impl RunConfig {
             preset,
             threads: 2,
             final_eval_episodes: 1000,
+            training_episode_steps: Some(DEFAULT_TRAINING_EPISODE_STEPS),
             train,
             agent,
             world,
@@ -301,6 +317,14 @@ impl RunConfig {
                 ),
             );
         }
+        if let Some(n) = self.training_episode_steps {
+            if n == 0 || n > MAX_TRAINING_EPISODE_STEPS {
+                return bad(
+                    "training_episode_steps",
+                    format!("must be 1..={MAX_TRAINING_EPISODE_STEPS}, got {n}"),
+                );
+            }
+        }
         self.world.validate()?;
         if let Some(g) = &self.train_generator {
             g.validate()?;
@@ -318,12 +342,16 @@ impl RunConfig {
         }
     }
 
-    /// The world training episodes are drawn from: [`Self::world`] with
-    /// [`Self::train_generator`]'s rooms mixed in.
+    /// The world training and validation episodes are drawn from: [`Self::world`] with
+    /// [`Self::train_generator`]'s rooms mixed in and episodes of
+    /// [`Self::training_episode_steps`].
     pub fn training_world(&self) -> WorldConfig {
         let mut w = self.world.clone();
         if self.train_generator.is_some() {
             w.generator = self.train_generator;
+        }
+        if let Some(n) = self.training_episode_steps {
+            w.episode.max_steps = n;
         }
         w
     }
@@ -1018,6 +1046,34 @@ mod tests {
             world_for_weights(&room, &bytes[..bytes.len() / 2]),
             Err(RunError::Weights(_))
         ));
+    }
+
+    /// Training and validation episodes run to `training_episode_steps`; the world, which the
+    /// held-out test episodes use, keeps its own limit; a configuration written before the
+    /// field existed trains with the world's limit, as it did.
+    #[test]
+    fn training_episodes_have_their_own_length() {
+        let cfg = RunConfig::new(Algo::Itd3, PresetName::Compact, WorldConfig::default());
+        assert_eq!(
+            cfg.training_episode_steps,
+            Some(DEFAULT_TRAINING_EPISODE_STEPS)
+        );
+        assert_eq!(cfg.training_world().episode.max_steps, 1000);
+        assert_eq!(cfg.world.episode.max_steps, 500);
+        let text = toml::to_string(&cfg).unwrap();
+        assert!(text.contains("training_episode_steps = 1000"), "{text}");
+        let old: RunConfig =
+            toml::from_str(&text.replace("training_episode_steps = 1000\n", "")).unwrap();
+        assert_eq!(old.training_episode_steps, None);
+        assert_eq!(old.training_world().episode.max_steps, 500);
+        for n in [0, MAX_TRAINING_EPISODE_STEPS + 1] {
+            let mut c = cfg.clone();
+            c.training_episode_steps = Some(n);
+            match c.validate() {
+                Err(RunError::Config { field, .. }) => assert_eq!(field, "training_episode_steps"),
+                other => panic!("{n}: {other:?}"),
+            }
+        }
     }
 
     #[test]
