@@ -25,7 +25,7 @@ use crate::run::{
     read_metrics, world_for_weights, write_checkpoint, write_config, write_metrics, Algo, AnyAgent,
     BestPolicy, Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy,
     DEFAULT_EXPLORATION_NOISE, DEFAULT_GENERATED_SHARE, DEFAULT_N_STEP, DEFAULT_PROGRESS_METRIC,
-    DEFAULT_TRAINING_EPISODE_STEPS, DEFAULT_VALUE_CLIP_EVERY,
+    DEFAULT_VALUE_CLIP_EVERY,
 };
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -216,10 +216,11 @@ struct TrainArgs {
     /// and a target that bootstraps `n` steps on; 1 is the paper's one-step target.
     #[arg(long, default_value_t = DEFAULT_N_STEP, value_parser = n_step)]
     n_step: usize,
-    /// Steps before a training or validation episode is cut short (ours: a long way round
-    /// gets finished and learnt); test episodes keep the world's own `episode.max_steps`.
-    /// 0 keeps the world's limit for training too, as the paper's protocol does.
-    #[arg(long, default_value_t = DEFAULT_TRAINING_EPISODE_STEPS, value_parser = episode_steps)]
+    /// Steps before a training or validation episode is cut short, an option of ours (a long
+    /// way round gets finished in training; the README measures 1,000); test episodes keep the
+    /// world's own `episode.max_steps`. 0, the default, keeps the world's limit for training
+    /// too, as the paper's protocol does.
+    #[arg(long, default_value_t = 0, value_parser = episode_steps)]
     training_episode_steps: usize,
     /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
     /// an existing run directory is never overwritten.
@@ -355,8 +356,8 @@ struct CompareArgs {
     #[arg(long, default_value_t = DEFAULT_N_STEP, value_parser = n_step)]
     n_step: usize,
     /// Training and validation episode length of every run (as `train
-    /// --training-episode-steps`; 0 for the runs trained before 1,000 was the default).
-    #[arg(long, default_value_t = DEFAULT_TRAINING_EPISODE_STEPS, value_parser = episode_steps)]
+    /// --training-episode-steps`; 0, the default, is the world's own).
+    #[arg(long, default_value_t = 0, value_parser = episode_steps)]
     training_episode_steps: usize,
     /// Name of the README section to write (default: WORLD-PRESET, with `-share<S>` for a
     /// non-default training mix).

@@ -52,12 +52,6 @@ pub const DEFAULT_VALUE_CLIP_EVERY: usize = 0;
 /// never trained on, at the same success (docs/design.md §3).
 pub const DEFAULT_N_STEP: usize = 8;
 
-/// Steps before a training or validation episode is cut short unless a run says otherwise:
-/// 1,000, twice the test episodes' 500 (ours; docs/design.md §3). A robot that needs a long
-/// way round finishes it in training and learns it; the test protocol keeps the world's own
-/// limit (`episode.max_steps`).
-pub const DEFAULT_TRAINING_EPISODE_STEPS: usize = 1000;
-
 /// The longest training episode a run may ask for (`training_episode_steps`).
 pub const MAX_TRAINING_EPISODE_STEPS: usize = 100_000;
 
@@ -112,10 +106,10 @@ pub struct RunConfig {
     /// Held-out episodes of the final evaluation.
     pub final_eval_episodes: usize,
     /// Steps before a training or validation episode is cut short (a truncation, as a timeout
-    /// is), in place of the world's `episode.max_steps`, which the held-out test episodes keep.
-    /// Absent: the world's own limit everywhere, as the paper's protocol and every run before
-    /// this field have it.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// is), in place of the world's `episode.max_steps`, which the held-out test episodes keep
+    /// (ours, an option; docs/design.md §2). Absent, the default: the world's own limit
+    /// everywhere, as in the paper's protocol.
+    #[serde(default)]
     pub training_episode_steps: Option<usize>,
     /// The loop.
     pub train: TrainConfig,
@@ -178,7 +172,7 @@ impl RunConfig {
             preset,
             threads: 2,
             final_eval_episodes: 1000,
-            training_episode_steps: Some(DEFAULT_TRAINING_EPISODE_STEPS),
+            training_episode_steps: None,
             train,
             agent,
             world,
@@ -1049,15 +1043,15 @@ mod tests {
     }
 
     /// Training and validation episodes run to `training_episode_steps`; the world, which the
-    /// held-out test episodes use, keeps its own limit; a configuration written before the
-    /// field existed trains with the world's limit, as it did.
+    /// held-out test episodes use, keeps its own limit; a configuration without the field (the
+    /// default, and every one written before it) trains with the world's limit.
     #[test]
     fn training_episodes_have_their_own_length() {
-        let cfg = RunConfig::new(Algo::Itd3, PresetName::Compact, WorldConfig::default());
-        assert_eq!(
-            cfg.training_episode_steps,
-            Some(DEFAULT_TRAINING_EPISODE_STEPS)
-        );
+        let default = RunConfig::new(Algo::Itd3, PresetName::Compact, WorldConfig::default());
+        assert_eq!(default.training_episode_steps, None);
+        assert_eq!(default.training_world().episode.max_steps, 500);
+        let mut cfg = default.clone();
+        cfg.training_episode_steps = Some(1000);
         assert_eq!(cfg.training_world().episode.max_steps, 1000);
         assert_eq!(cfg.world.episode.max_steps, 500);
         let text = toml::to_string(&cfg).unwrap();
