@@ -292,7 +292,11 @@ impl RunConfig {
             ),
             ("agent.latent", self.agent.latent, 1, max_width),
         ];
-        for (field, v, lo, hi) in counts {
+        // an absent training episode length is the world's own, checked with the world
+        let training_episode_steps = self
+            .training_episode_steps
+            .map(|n| ("training_episode_steps", n, 1, MAX_TRAINING_EPISODE_STEPS));
+        for (field, v, lo, hi) in counts.into_iter().chain(training_episode_steps) {
             if v < lo || v > hi {
                 let range = if hi == usize::MAX {
                     format!("at least {lo}")
@@ -310,14 +314,6 @@ impl RunConfig {
                     self.agent.td3.batch_size, self.threads
                 ),
             );
-        }
-        if let Some(n) = self.training_episode_steps {
-            if n == 0 || n > MAX_TRAINING_EPISODE_STEPS {
-                return bad(
-                    "training_episode_steps",
-                    format!("must be 1..={MAX_TRAINING_EPISODE_STEPS}, got {n}"),
-                );
-            }
         }
         self.world.validate()?;
         if let Some(g) = &self.train_generator {
