@@ -37,6 +37,6 @@ pub mod wire;
 
 pub use action::{ActionBounds, Velocity};
 pub use geometry::Pose2;
-pub use obs::{LidarScan, ObsError, ObsSpec};
+pub use obs::{History, LidarScan, Memory, ObsError, ObsSpec};
 pub use spec::{Arch, LayerShape, ModelSpec, Preset};
 pub use weights::{Encoding, WeightError, WeightFile};

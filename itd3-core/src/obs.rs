@@ -1,7 +1,8 @@
 //! The observation layout and the one pipeline that builds it, used by the simulator and by a
 //! robot's firmware alike.
 //!
-//! Layout of the `beams + 5` floats (offsets given by [`ObsSpec`]'s methods):
+//! Layout of the `beams + 5` floats, `beams + 8` with [`Memory::Traces`] (offsets given by
+//! [`ObsSpec`]'s methods):
 //!
 //! | index        | content                                                         |
 //! |--------------|-----------------------------------------------------------------|
@@ -9,6 +10,11 @@
 //! | `B`          | goal distance / `goal_distance_scale`, clipped to `[0, 1]`      |
 //! | `B+1`, `B+2` | cos and sin of the goal bearing in the robot frame              |
 //! | `B+3`, `B+4` | previous normalised action (linear, angular), in `[-1, 1]`      |
+//! | `B+5`, `B+6` | with traces: moving averages of the linear and angular action   |
+//! | `B+7`        | with traces: the goal distance's fall below its moving average  |
+//!
+//! Everything the observation remembers of earlier steps lives in one [`History`], which the
+//! caller keeps from step to step and records each action into (docs/design.md §1).
 //!
 //! Bin `i` is centred on bearing `i · 2π/B` (counter-clockwise, bin 0 straight ahead) and takes
 //! the **minimum** of the raw readings whose bearing rounds to it, so a 360- or 720-beam scan
@@ -45,6 +51,149 @@ pub struct ObsSpec {
     pub goal_distance_scale: f32,
     /// Velocity bounds the policy's normalised actions are scaled to.
     pub bounds: ActionBounds,
+    /// The traces of the recent past the observation carries after its base features.
+    pub memory: Memory,
+}
+
+/// Slow traces of the robot's recent past in the observation (docs/design.md §1): what a
+/// policy without a map needs to tell that it has been turning on the spot, or making no
+/// headway, for a while. Every trace is computed from what a robot already has (its own
+/// actions and the goal distance), one update per control step.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Memory {
+    /// No traces: `beams + 5` features.
+    None,
+    /// Three traces after the base features: the exponential moving averages (factor `decay`
+    /// per step) of the linear and of the angular action, and the fall of the goal distance
+    /// below its own moving average, over `progress_scale` metres, clipped to `[-1, 1]`.
+    Traces {
+        /// Weight of the old average at each step, in `(0, 1)`: the time constant is
+        /// `1 / (1 − decay)` control steps.
+        decay: f32,
+        /// Metres of fall below the average that read as 1.
+        progress_scale: f32,
+    },
+}
+
+impl Memory {
+    /// The traces our runs train with: a time constant of 50 steps (5 s at 10 Hz) and 2.5 m,
+    /// about the lag of the average behind a robot driving straight at 0.5 m/s.
+    pub const TRACES: Self = Self::Traces {
+        decay: 0.98,
+        progress_scale: 2.5,
+    };
+
+    /// Number of observation features the traces take.
+    pub const fn features(&self) -> usize {
+        match self {
+            Memory::None => 0,
+            Memory::Traces { .. } => MEMORY_FEATURES,
+        }
+    }
+
+    /// True if the parameters are usable: `0 < decay < 1`, `progress_scale` positive finite.
+    pub fn is_valid(&self) -> bool {
+        match *self {
+            Memory::None => true,
+            Memory::Traces {
+                decay,
+                progress_scale,
+            } => decay > 0.0 && decay < 1.0 && progress_scale.is_finite() && progress_scale > 0.0,
+        }
+    }
+}
+
+/// Number of features [`Memory::Traces`] adds.
+pub const MEMORY_FEATURES: usize = 3;
+
+/// What the observation remembers of earlier steps: the previous action and the traces of
+/// [`Memory`]. A controller keeps one, calls [`History::record`] with every action it sends,
+/// and [`History::reset`] when a new goal begins an episode. Readings that are not finite
+/// never enter it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct History {
+    prev_action: [f32; 2],
+    action_trace: [f32; 2],
+    /// Moving average of the goal distance (m); meaningful once `recorded`.
+    distance_trace: f32,
+    recorded: bool,
+}
+
+impl History {
+    /// The start of an episode: no previous action, no traces.
+    pub const NEW: Self = Self {
+        prev_action: [0.0; 2],
+        action_trace: [0.0; 2],
+        distance_trace: 0.0,
+        recorded: false,
+    };
+
+    /// A history whose only content is a previous action (a memoryless policy's whole history).
+    pub fn with_prev_action(prev_action: [f32; 2]) -> Self {
+        Self {
+            prev_action: [clamp_unit(prev_action[0]), clamp_unit(prev_action[1])],
+            ..Self::NEW
+        }
+    }
+
+    /// Forgets everything: a new episode (a new goal) begins.
+    pub fn reset(&mut self) {
+        *self = Self::NEW;
+    }
+
+    /// The previous normalised action, as the observation carries it.
+    pub fn prev_action(&self) -> [f32; 2] {
+        self.prev_action
+    }
+
+    /// Records the action sent at this step, with the goal (robot frame) of the observation
+    /// it answered. Non-finite actions read as 0; a non-finite goal leaves the distance trace
+    /// as it was.
+    pub fn record(&mut self, spec: &ObsSpec, goal_in_robot: Vector2<f32>, action: [f32; 2]) {
+        let action = [clamp_unit(action[0]), clamp_unit(action[1])];
+        self.prev_action = action;
+        let Memory::Traces { decay, .. } = spec.memory else {
+            return;
+        };
+        for (t, a) in self.action_trace.iter_mut().zip(action) {
+            *t = decay * *t + (1.0 - decay) * a;
+        }
+        let d = goal_distance(goal_in_robot);
+        if d.is_finite() {
+            self.distance_trace = if self.recorded {
+                decay * self.distance_trace + (1.0 - decay) * d
+            } else {
+                d
+            };
+            self.recorded = true;
+        }
+    }
+
+    /// The trace features for an observation whose goal is `goal_in_robot`: zeros before the
+    /// first record, and for a goal that is not finite.
+    pub fn trace_features(&self, spec: &ObsSpec, goal_in_robot: Vector2<f32>) -> [f32; 3] {
+        let Memory::Traces { progress_scale, .. } = spec.memory else {
+            return [0.0; 3];
+        };
+        let d = goal_distance(goal_in_robot);
+        let progress = if self.recorded && d.is_finite() {
+            clamp_unit((self.distance_trace - d) / progress_scale)
+        } else {
+            0.0
+        };
+        [
+            clamp_unit(self.action_trace[0]),
+            clamp_unit(self.action_trace[1]),
+            progress,
+        ]
+    }
+}
+
+/// Straight-line distance (m) of a goal given in the robot frame; NaN or infinite if it is not
+/// finite.
+fn goal_distance(goal_in_robot: Vector2<f32>) -> f32 {
+    let (x, y) = (goal_in_robot.x, goal_in_robot.y);
+    libm::sqrtf(x * x + y * y)
 }
 
 /// A raw LiDAR scan in the robot frame, as a ROS `LaserScan` carries it.
@@ -95,11 +244,12 @@ impl ObsSpec {
         max_range: 3.5,
         goal_distance_scale: 15.0,
         bounds: ActionBounds::FORWARD_ONLY,
+        memory: Memory::None,
     };
 
-    /// Length of the observation vector: `beams + 5`.
+    /// Length of the observation vector: `beams + 5`, plus the memory's traces.
     pub const fn obs_dim(&self) -> usize {
-        self.beams + EXTRA_FEATURES
+        self.beams + EXTRA_FEATURES + self.memory.features()
     }
 
     /// Index of the normalised goal distance.
@@ -117,10 +267,12 @@ impl ObsSpec {
         i as f32 * (TAU / self.beams as f32)
     }
 
-    /// True if the spec is usable: `1..=4096` beams, positive finite ranges and bounds.
+    /// True if the spec is usable: `1..=4088` beams, positive finite ranges and bounds, a
+    /// valid memory.
     pub fn is_valid(&self) -> bool {
         self.beams >= 1
-            && self.beams <= crate::spec::MAX_WIDTH - EXTRA_FEATURES
+            && self.beams <= crate::spec::MAX_WIDTH - EXTRA_FEATURES - MEMORY_FEATURES
+            && self.memory.is_valid()
             && self.max_range.is_finite()
             && self.max_range > 0.0
             && self.goal_distance_scale.is_finite()
@@ -199,13 +351,13 @@ impl ObsSpec {
         }
     }
 
-    /// Builds the observation from a raw scan, the goal in the robot frame and the previous
-    /// normalised action. `out` must hold exactly [`Self::obs_dim`] floats.
+    /// Builds the observation from a raw scan, the goal in the robot frame and the history of
+    /// earlier steps. `out` must hold exactly [`Self::obs_dim`] floats.
     pub fn observe_relative(
         &self,
         scan: &LidarScan<'_>,
         goal_in_robot: Vector2<f32>,
-        prev_action: [f32; 2],
+        history: &History,
         out: &mut [f32],
     ) -> Result<(), ObsError> {
         if out.len() != self.obs_dim() {
@@ -222,26 +374,35 @@ impl ObsSpec {
             return Err(length_error);
         };
         self.bin_scan(scan, lidar)?;
-        let [dist, cos, sin, lin, ang] = rest else {
+        let Some((base, traces)) = rest.split_at_mut_checked(EXTRA_FEATURES) else {
+            return Err(length_error);
+        };
+        let [dist, cos, sin, lin, ang] = base else {
             return Err(length_error);
         };
         [*dist, *cos, *sin] = self.goal_features(goal_in_robot);
+        let prev_action = history.prev_action();
         *lin = clamp_unit(prev_action[0]);
         *ang = clamp_unit(prev_action[1]);
+        match traces {
+            [] => {}
+            [a, b, c] => [*a, *b, *c] = history.trace_features(self, goal_in_robot),
+            _ => return Err(length_error),
+        }
         Ok(())
     }
 
     /// Builds the observation from a raw scan, the robot's pose and the goal in the world frame
-    /// (e.g. from odometry), and the previous normalised action.
+    /// (e.g. from odometry), and the history of earlier steps.
     pub fn observe(
         &self,
         scan: &LidarScan<'_>,
         pose: &Pose2,
         goal: Point2<f32>,
-        prev_action: [f32; 2],
+        history: &History,
         out: &mut [f32],
     ) -> Result<(), ObsError> {
-        self.observe_relative(scan, pose.to_robot_frame(goal), prev_action, out)
+        self.observe_relative(scan, pose.to_robot_frame(goal), history, out)
     }
 }
 
@@ -256,6 +417,7 @@ mod tests {
             max_range: 2.0,
             goal_distance_scale: 10.0,
             bounds: ActionBounds::PAPER,
+            memory: Memory::None,
         }
     }
 
@@ -394,7 +556,7 @@ mod tests {
             &scan,
             &pose,
             Point2::new(1.0, 6.0),
-            [2.0, f32::NAN],
+            &History::with_prev_action([2.0, f32::NAN]),
             &mut out,
         )
         .unwrap();
@@ -404,7 +566,13 @@ mod tests {
         }
         let mut short = [0.0; 8];
         assert_eq!(
-            s.observe(&scan, &pose, Point2::new(0.0, 0.0), [0.0; 2], &mut short),
+            s.observe(
+                &scan,
+                &pose,
+                Point2::new(0.0, 0.0),
+                &History::NEW,
+                &mut short
+            ),
             Err(ObsError::OutputLength {
                 expected: 9,
                 found: 8
@@ -423,5 +591,78 @@ mod tests {
         s = ObsSpec::DEFAULT;
         s.beams = 0;
         assert!(!s.is_valid());
+        for (decay, scale) in [
+            (0.0, 1.0),
+            (1.0, 1.0),
+            (f32::NAN, 1.0),
+            (0.9, 0.0),
+            (0.9, f32::INFINITY),
+        ] {
+            s = ObsSpec::DEFAULT;
+            s.memory = Memory::Traces {
+                decay,
+                progress_scale: scale,
+            };
+            assert!(!s.is_valid(), "{decay} {scale}");
+        }
+        s.memory = Memory::TRACES;
+        assert!(s.is_valid());
+        assert_eq!(s.obs_dim(), 32);
+    }
+
+    #[test]
+    fn traces_by_hand() {
+        let s = ObsSpec {
+            memory: Memory::Traces {
+                decay: 0.5,
+                progress_scale: 2.0,
+            },
+            ..spec4()
+        };
+        let mut h = History::NEW;
+        // before any record: zeros
+        assert_eq!(h.trace_features(&s, Vector2::new(3.0, 4.0)), [0.0; 3]);
+        // first record: the distance trace starts at the goal distance (5 m)
+        h.record(&s, Vector2::new(3.0, 4.0), [1.0, -1.0]);
+        assert_eq!(h.prev_action(), [1.0, -1.0]);
+        assert_eq!(
+            h.trace_features(&s, Vector2::new(3.0, 4.0)),
+            [0.5, -0.5, 0.0]
+        );
+        // one metre closer: (5 − 4) / 2
+        assert_eq!(
+            h.trace_features(&s, Vector2::new(0.0, 4.0)),
+            [0.5, -0.5, 0.5]
+        );
+        // second record at 4 m: trace 4.5, actions halve toward the new ones
+        h.record(&s, Vector2::new(0.0, 4.0), [f32::NAN, 3.0]);
+        assert_eq!(h.prev_action(), [0.0, 1.0]);
+        assert_eq!(
+            h.trace_features(&s, Vector2::new(0.0, 2.0)),
+            [0.25, 0.25, 1.0]
+        );
+        // farther away than the average: negative, clipped
+        assert_eq!(h.trace_features(&s, Vector2::new(0.0, 9.0))[2], -1.0);
+        // a non-finite goal reads 0 and leaves the distance trace alone
+        assert_eq!(h.trace_features(&s, Vector2::new(f32::NAN, 1.0))[2], 0.0);
+        h.record(&s, Vector2::new(f32::INFINITY, 1.0), [0.0, 0.0]);
+        assert_eq!(h.trace_features(&s, Vector2::new(0.0, 4.5))[2], 0.0);
+        // the features sit after the base ones
+        let ranges = [1.0; 4];
+        let scan = LidarScan {
+            ranges: &ranges,
+            angle_min: 0.0,
+            angle_increment: FRAC_PI_2,
+        };
+        let mut out = [9.0; 12];
+        s.observe_relative(&scan, Vector2::new(0.0, 2.5), &h, &mut out)
+            .unwrap();
+        assert_eq!(&out[4..], &[0.25, 0.0, 1.0, 0.0, 0.0, 0.125, 0.125, 1.0]);
+        // a memoryless spec keeps only the previous action
+        let mut plain = History::NEW;
+        plain.record(&spec4(), Vector2::new(3.0, 4.0), [0.5, 0.5]);
+        assert_eq!(plain, History::with_prev_action([0.5, 0.5]));
+        h.reset();
+        assert_eq!(h, History::NEW);
     }
 }

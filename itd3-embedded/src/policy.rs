@@ -4,7 +4,9 @@ use itd3_core::action::clamp_unit;
 use itd3_core::geometry::RobotFrameVector;
 use itd3_core::spec::MAX_LAYERS;
 use itd3_core::weights::DenseLayer;
-use itd3_core::{math, Arch, Encoding, LidarScan, ModelSpec, ObsSpec, Velocity, WeightFile};
+use itd3_core::{
+    math, Arch, Encoding, History, LidarScan, ModelSpec, ObsSpec, Velocity, WeightFile,
+};
 
 use crate::kernels::{dense, relu, tanh};
 use crate::Error;
@@ -97,19 +99,21 @@ impl<'a, const N: usize> Policy<'a, N> {
     }
 
     /// Builds the observation from raw sensors with the `itd3-core` pipeline (any beam count,
-    /// any readings) and acts: all a firmware author needs to hand in.
+    /// any readings) and acts: all a firmware author needs to hand in. The caller keeps the
+    /// [`History`] and records every action it sends into it (`History::record`, with the same
+    /// goal), and resets it when a new goal begins.
     pub fn act_from_sensors(
         &mut self,
         scan: &LidarScan<'_>,
         goal_in_robot: RobotFrameVector,
-        prev_action: [f32; 2],
+        history: &History,
     ) -> Action {
         let n = self.model.obs_dim;
         let act_floats = self.model.activation_floats();
         let spec = self.obs_spec;
         let built = match self.scratch.get_mut(act_floats..act_floats + n) {
             Some(dst) => spec
-                .observe_relative(scan, goal_in_robot, prev_action, dst)
+                .observe_relative(scan, goal_in_robot, history, dst)
                 .is_ok(),
             None => false,
         };
@@ -257,7 +261,7 @@ mod tests {
         let a = p.act_from_sensors(
             &scan,
             RobotFrameVector::new(f32::NAN, 2.0),
-            [f32::INFINITY, 0.0],
+            &History::with_prev_action([f32::INFINITY, 0.0]),
         );
         assert!(a.normalized.iter().all(|v| v.is_finite() && v.abs() <= 1.0));
         // the same observation through the pipeline by hand gives the same action
@@ -268,12 +272,47 @@ mod tests {
             angle_increment: core::f32::consts::TAU / 360.0,
         };
         let goal = RobotFrameVector::new(3.0, -1.0);
-        let a = p.act_from_sensors(&scan, goal, [0.2, -0.1]);
+        let history = History::with_prev_action([0.2, -0.1]);
+        let a = p.act_from_sensors(&scan, goal, &history);
         let mut obs = [0.0; 29];
         ObsSpec::DEFAULT
-            .observe_relative(&scan, goal, [0.2, -0.1], &mut obs)
+            .observe_relative(&scan, goal, &history, &mut obs)
             .unwrap();
         assert_eq!(a, p.act(&obs));
+    }
+
+    /// A policy with the observation's traces: from raw sensors and a history that records each
+    /// action, the same actions as the pipeline's observation by hand.
+    #[test]
+    fn raw_sensors_with_the_traces_of_a_history() {
+        let obs_spec = ObsSpec {
+            memory: itd3_core::Memory::TRACES,
+            ..ObsSpec::DEFAULT
+        };
+        const TRACED: ModelSpec = ModelSpec::new(Arch::Itd3, Preset::Compact, 32);
+        assert_eq!(obs_spec.obs_dim(), TRACED.obs_dim);
+        let bytes = synthetic(&TRACED, &obs_spec, Encoding::Int8, 3, 1.0).unwrap();
+        let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+        let mut p = Policy::<'static, { scratch_floats(&TRACED) }>::new(bytes).unwrap();
+        assert_eq!(p.obs_spec(), &obs_spec);
+        let ranges: [f32; 360] = core::array::from_fn(|i| 0.4 + (i % 11) as f32 * 0.3);
+        let scan = LidarScan {
+            ranges: &ranges,
+            angle_min: 0.0,
+            angle_increment: core::f32::consts::TAU / 360.0,
+        };
+        let mut history = History::NEW;
+        let mut obs = [0.0; 32];
+        for k in 0..20 {
+            let goal = RobotFrameVector::new(4.0 - 0.1 * k as f32, 1.0);
+            let a = p.act_from_sensors(&scan, goal, &history);
+            obs_spec
+                .observe_relative(&scan, goal, &history, &mut obs)
+                .unwrap();
+            assert_eq!(a, p.act(&obs));
+            history.record(&obs_spec, goal, a.normalized);
+        }
+        assert!(obs[29..].iter().any(|&v| v != 0.0), "{obs:?}");
     }
 
     #[test]

@@ -222,7 +222,7 @@ impl<'a, const N: usize> Server<'a, N> {
                 angle_min,
                 angle_increment,
                 goal_in_robot,
-                prev_action,
+                history,
             } => {
                 let scan = LidarScan {
                     ranges,
@@ -230,7 +230,7 @@ impl<'a, const N: usize> Server<'a, N> {
                     angle_increment: *angle_increment,
                 };
                 let goal = RobotFrameVector::new(goal_in_robot[0], goal_in_robot[1]);
-                policy.act_from_sensors(&scan, goal, *prev_action)
+                policy.act_from_sensors(&scan, goal, history)
             }
             _ => return error(ErrorCode::Unexpected, 0),
         };

@@ -13,7 +13,7 @@
 use std::time::{Duration, Instant};
 
 use itd3_core::geometry::{Pose2, RobotFrameVector};
-use itd3_core::ObsSpec;
+use itd3_core::{History, ObsSpec};
 use itd3_embedded::Policy;
 use nalgebra::Point2;
 
@@ -119,7 +119,9 @@ pub struct Controller<'a> {
     scan_used: bool,
     odom: Option<(Instant, Odometry)>,
     goal: Option<PoseStamped>,
-    prev_action: [f32; 2],
+    /// The previous action and the observation's traces; reset by a new goal and by every
+    /// stop (the policy then starts again as at an episode's first step).
+    history: History,
     last_drive: Option<Instant>,
     ranges: Vec<f32>,
 }
@@ -134,7 +136,7 @@ impl<'a> Controller<'a> {
             scan_used: false,
             odom: None,
             goal: None,
-            prev_action: [0.0; 2],
+            history: History::NEW,
             last_drive: None,
             ranges: Vec::new(),
         }
@@ -159,7 +161,7 @@ impl<'a> Controller<'a> {
     /// A goal arrived: the next command starts a new episode.
     pub fn on_goal(&mut self, goal: PoseStamped) {
         self.goal = Some(goal);
-        self.prev_action = [0.0; 2];
+        self.history.reset();
     }
 
     /// Why the robot must stand still at `now`, if it must.
@@ -217,7 +219,7 @@ impl<'a> Controller<'a> {
     /// `None` otherwise (the base keeps the last command).
     pub fn decide(&mut self, now: Instant) -> Option<Command> {
         if let Some(stop) = self.stop_reason(now) {
-            self.prev_action = [0.0; 2];
+            self.history.reset();
             self.last_drive = None;
             return Some(Command::Stop(stop));
         }
@@ -233,13 +235,14 @@ impl<'a> Controller<'a> {
             Ok(scan) => scan,
             Err(e) => {
                 self.scan_used = true;
-                self.prev_action = [0.0; 2];
+                self.history.reset();
                 return Some(Command::Stop(Stop::BadScan(e)));
             }
         };
-        let action = self.policy.act_from_sensors(&scan, goal, self.prev_action);
+        let action = self.policy.act_from_sensors(&scan, goal, &self.history);
         self.scan_used = true;
-        self.prev_action = action.normalized;
+        let spec = *self.policy.obs_spec();
+        self.history.record(&spec, goal, action.normalized);
         self.last_drive = Some(now);
         Some(Command::Drive {
             twist: Twist::planar(

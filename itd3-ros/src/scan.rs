@@ -100,6 +100,7 @@ mod tests {
             max_range: 2.0,
             goal_distance_scale: 10.0,
             bounds: ActionBounds::PAPER,
+            memory: itd3_core::Memory::None,
         }
     }
 

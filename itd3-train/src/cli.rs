@@ -9,7 +9,9 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use crate::env::world::{GeneratorConfig, NavWorld, ProgressMetric, RewardConfig, WorldConfig};
+use crate::env::world::{
+    GeneratorConfig, MemoryConfig, NavWorld, ProgressMetric, RewardConfig, WorldConfig,
+};
 use crate::hil::{self, qemu::Qemu, Board, Input, Spread};
 use crate::report::compare::{replace_section, results_section, results_table, RunSummary};
 use crate::report::failures::{evaluate_failures, FailureReport};
@@ -222,6 +224,12 @@ struct TrainArgs {
     /// too, as the paper's protocol does.
     #[arg(long, default_value_t = 0, value_parser = episode_steps)]
     training_episode_steps: usize,
+    /// Give the observation traces of the recent past, an option of ours (docs/design.md §1):
+    /// moving averages of the linear and angular action and the goal distance's fall below its
+    /// average (decay 0.98, 2.5 m; `[world.sensor.memory]` in `config.toml` sets others). The
+    /// weight file carries it, and a robot's controller computes it as the trainer does.
+    #[arg(long)]
+    memory: bool,
     /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
     /// an existing run directory is never overwritten.
     #[arg(long)]
@@ -359,6 +367,9 @@ struct CompareArgs {
     /// --training-episode-steps`; 0, the default, is the world's own).
     #[arg(long, default_value_t = 0, value_parser = episode_steps)]
     training_episode_steps: usize,
+    /// Train every run with the observation's traces (as `train --memory`).
+    #[arg(long)]
+    memory: bool,
     /// Name of the README section to write (default: WORLD-PRESET, with `-share<S>` for a
     /// non-default training mix).
     #[arg(long, requires = "readme")]
@@ -505,6 +516,9 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     cfg.train.n_step = args.n_step;
     cfg.training_episode_steps =
         (args.training_episode_steps != 0).then_some(args.training_episode_steps);
+    if args.memory {
+        cfg.world.sensor.memory = Some(MemoryConfig::TRACES);
+    }
     cfg.train_generator = (args.generated_share != 0.0).then_some(GeneratorConfig {
         share: args.generated_share,
         ..GeneratorConfig::default()
@@ -1058,6 +1072,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         privileged_critic: args.privileged_critic,
         n_step: args.n_step,
         training_episode_steps: args.training_episode_steps,
+        memory: args.memory,
         out: Some(out.clone()),
         quiet: true,
         ..TrainArgs::default()
@@ -1541,6 +1556,16 @@ mod tests {
         assert_eq!(c.privileged_critic, t.privileged_critic);
         assert_eq!(c.n_step, t.n_step);
         assert_eq!(c.training_episode_steps, t.training_episode_steps);
+        assert_eq!(c.memory, t.memory);
+        let memory = |args: &[&str]| match Cli::try_parse_from(args).expect("parses").command {
+            Some(Command::Train(t)) => run_config(&t).expect("config").world.sensor.memory,
+            _ => panic!("not a train command"),
+        };
+        assert_eq!(memory(&["itd3-train", "train"]), None);
+        assert_eq!(
+            memory(&["itd3-train", "train", "--memory"]),
+            Some(MemoryConfig::TRACES)
+        );
     }
 
     /// `train --snapshots` writes the policy of every evaluation, and the kept `policy.itd3` is

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use itd3_core::{LidarScan, ObsSpec, Pose2};
+use itd3_core::{History, LidarScan, ObsSpec, Pose2};
 use itd3_embedded::Policy;
 use itd3_tests::Golden;
 use itd3_train::env::world::NavWorld;
@@ -48,8 +48,14 @@ fn observations(spec: &ObsSpec) -> Vec<Vec<f32>> {
             Point2::new(2.5, 3.0 + i as f32),
         ] {
             let mut o = vec![0.0; spec.obs_dim()];
-            spec.observe(&scan, &pose, goal, [0.3, -0.2], &mut o)
-                .unwrap();
+            spec.observe(
+                &scan,
+                &pose,
+                goal,
+                &History::with_prev_action([0.3, -0.2]),
+                &mut o,
+            )
+            .unwrap();
             out.push(o);
         }
     }

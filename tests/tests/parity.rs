@@ -1,7 +1,7 @@
 //! Host-side inference parity: the trainer's own forward pass (faer) and the no_std runtime
 //! (`itd3-embedded`, reading the exported weight file in place) compute the same actions.
 
-use itd3_core::{Encoding, LidarScan, ObsSpec, Pose2};
+use itd3_core::{Encoding, History, LidarScan, ObsSpec, Pose2};
 use itd3_embedded::Policy as Runtime;
 use itd3_train::env::world::NavWorld;
 use itd3_train::env::Env;
@@ -83,7 +83,8 @@ fn observations(spec: &ObsSpec) -> Vec<Vec<f32>> {
         ] {
             for prev in [[0.0, 0.0], [f32::INFINITY, -7.0]] {
                 let mut o = vec![0.0; spec.obs_dim()];
-                spec.observe(&scan, &pose, goal, prev, &mut o).unwrap();
+                spec.observe(&scan, &pose, goal, &History::with_prev_action(prev), &mut o)
+                    .unwrap();
                 out.push(o);
             }
         }

@@ -5,8 +5,8 @@ use alloc::string::String;
 use alloc::vec::Vec;
 
 use super::{
-    crc32, Bytes, DType, Encoding, Header, Tensor, WeightError, WeightFile, FORMAT_VERSION,
-    FRAME_LEN, MAGIC,
+    crc32, Bytes, DType, Encoding, Header, MemorylessHeader, Tensor, WeightError, WeightFile,
+    FORMAT_VERSION, FRAME_LEN, MAGIC, MEMORYLESS_FORMAT_VERSION,
 };
 use crate::math::quantize_row;
 use crate::obs::ObsSpec;
@@ -23,11 +23,18 @@ pub struct LayerParams<'a> {
 
 /// Frames already-built tensors into a file without checking them (for tests and tools that
 /// need to craft files; [`encode`] is the checked path). Each tensor's `pad` is replaced by
-/// the 0–3 zero bytes that put its values on a 4-byte boundary of the file.
+/// the 0–3 zero bytes that put its values on a 4-byte boundary of the file. A header whose
+/// observation has no memory is written in [`MEMORYLESS_FORMAT_VERSION`], any other in
+/// [`FORMAT_VERSION`].
 pub fn encode_raw(header: &Header, tensors: &[Tensor<'_>]) -> Vec<u8> {
     const ZEROS: [u8; 3] = [0; 3];
+    let (version, header_bytes) = match MemorylessHeader::of(header) {
+        Some(old) => (MEMORYLESS_FORMAT_VERSION, postcard::to_allocvec(&old)),
+        None => (FORMAT_VERSION, postcard::to_allocvec(header)),
+    };
+    let header_bytes = header_bytes.unwrap_or_default();
     // bytes of the file before the first tensor: frame, header, the tensor count's varint
-    let mut offset = FRAME_LEN + serialized_len(header) + serialized_len(&tensors.len());
+    let mut offset = FRAME_LEN + header_bytes.len() + serialized_len(&tensors.len());
     let padded: Vec<Tensor<'_>> = tensors
         .iter()
         .map(|t| {
@@ -42,10 +49,12 @@ pub fn encode_raw(header: &Header, tensors: &[Tensor<'_>]) -> Vec<u8> {
             }
         })
         .collect();
-    let payload = postcard::to_allocvec(&(header, &padded[..])).unwrap_or_default();
+    // postcard writes a tuple as its fields one after the other
+    let mut payload = header_bytes;
+    payload.extend_from_slice(&postcard::to_allocvec(&padded[..]).unwrap_or_default());
     let mut out = Vec::with_capacity(FRAME_LEN + payload.len());
     out.extend_from_slice(&MAGIC);
-    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&version.to_le_bytes());
     out.extend_from_slice(&(payload.len() as u32).to_le_bytes());
     out.extend_from_slice(&crc32(&payload).to_le_bytes());
     out.extend_from_slice(&payload);
@@ -184,12 +193,14 @@ struct TensorV1<'a> {
 pub fn upgrade(bytes: &[u8]) -> Result<Vec<u8>, WeightError> {
     let (version, payload) = super::unframe(bytes)?;
     match version {
-        FORMAT_VERSION => {
+        FORMAT_VERSION | MEMORYLESS_FORMAT_VERSION => {
             WeightFile::decode(bytes)?;
             Ok(bytes.to_vec())
         }
         1 => {
-            let (header, old): (Header, Vec<TensorV1<'_>>) = postcard::from_bytes(payload)?;
+            let (header, old): (MemorylessHeader, Vec<TensorV1<'_>>) =
+                postcard::from_bytes(payload)?;
+            let header = header.header();
             let tensors: Vec<Tensor<'_>> = old
                 .iter()
                 .map(|t| Tensor {

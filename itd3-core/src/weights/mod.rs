@@ -3,7 +3,8 @@
 //! ```text
 //! offset  size  field
 //! 0       4     magic  b"ITD3"
-//! 4       2     format version, u16 little-endian (FORMAT_VERSION)
+//! 4       2     format version, u16 little-endian (FORMAT_VERSION, or
+//!               MEMORYLESS_FORMAT_VERSION for an observation without memory)
 //! 6       4     payload length, u32 little-endian
 //! 10      4     CRC-32 (IEEE) of the payload, u32 little-endian
 //! 14      …     payload: postcard of (Header, [Tensor])
@@ -43,8 +44,13 @@ use crate::spec::{LayerShape, ModelSpec, MAX_LAYERS};
 
 /// The four bytes every weight file starts with.
 pub const MAGIC: [u8; 4] = *b"ITD3";
-/// The format version this build reads and writes.
-pub const FORMAT_VERSION: u16 = 2;
+/// The newest format version, which this build writes for an observation with memory
+/// (`itd3_core::obs::Memory`): its header's observation spec ends with the memory.
+pub const FORMAT_VERSION: u16 = 3;
+/// The format version of files whose observation has no memory: this build reads it and
+/// writes it for such files, byte for byte what the second format wrote, so that runtimes
+/// built before the memory still read them.
+pub const MEMORYLESS_FORMAT_VERSION: u16 = 2;
 /// Bytes before the payload: magic, version, length, CRC.
 pub const FRAME_LEN: usize = 14;
 /// The most tensors a file may hold (weight, scale, bias for each of [`MAX_LAYERS`] layers).
@@ -87,6 +93,57 @@ pub struct Header {
     pub obs: ObsSpec,
     /// Storage of the weight matrices.
     pub encoding: Encoding,
+}
+
+/// The header of format versions 1 and 2: the observation spec before it had a memory.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub(crate) struct MemorylessHeader {
+    model: ModelSpec,
+    obs: MemorylessObsSpec,
+    encoding: Encoding,
+}
+
+/// [`ObsSpec`] without its memory, field for field in the same order.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+struct MemorylessObsSpec {
+    beams: usize,
+    max_range: f32,
+    goal_distance_scale: f32,
+    bounds: crate::action::ActionBounds,
+}
+
+impl MemorylessHeader {
+    /// The header in the memoryless layout, if its observation has no memory.
+    #[cfg(any(feature = "alloc", test))]
+    pub(crate) fn of(header: &Header) -> Option<Self> {
+        let o = header.obs;
+        (o.memory == crate::obs::Memory::None).then_some(Self {
+            model: header.model,
+            obs: MemorylessObsSpec {
+                beams: o.beams,
+                max_range: o.max_range,
+                goal_distance_scale: o.goal_distance_scale,
+                bounds: o.bounds,
+            },
+            encoding: header.encoding,
+        })
+    }
+
+    /// The header it stands for.
+    pub(crate) fn header(&self) -> Header {
+        let o = self.obs;
+        Header {
+            model: self.model,
+            obs: ObsSpec {
+                beams: o.beams,
+                max_range: o.max_range,
+                goal_distance_scale: o.goal_distance_scale,
+                bounds: o.bounds,
+                memory: crate::obs::Memory::None,
+            },
+            encoding: self.encoding,
+        }
+    }
 }
 
 /// Raw little-endian bytes, serialised as a postcard byte string and borrowed on decode.
@@ -214,15 +271,19 @@ impl<'a> WeightFile<'a> {
     /// Decodes and validates a weight file; never panics, whatever the bytes.
     pub fn decode(bytes: &'a [u8]) -> Result<Self, WeightError> {
         let (version, payload) = unframe(bytes)?;
-        if version != FORMAT_VERSION {
-            return Err(WeightError::UnsupportedVersion { found: version });
+        let (header, rest) = match version {
+            FORMAT_VERSION => postcard::take_from_bytes::<Header>(payload),
+            MEMORYLESS_FORMAT_VERSION => postcard::take_from_bytes::<MemorylessHeader>(payload)
+                .map(|(h, rest)| (h.header(), rest)),
+            found => return Err(WeightError::UnsupportedVersion { found }),
         }
-        let (header, tensors): (Header, heapless::Vec<Tensor<'a>, MAX_TENSORS>) =
-            match postcard::take_from_bytes(payload) {
-                Ok((value, [])) => value,
-                Ok((_, rest)) => return Err(WeightError::TrailingBytes { extra: rest.len() }),
-                Err(e) => return Err(WeightError::Malformed(e)),
-            };
+        .map_err(WeightError::Malformed)?;
+        let tensors: heapless::Vec<Tensor<'a>, MAX_TENSORS> = match postcard::take_from_bytes(rest)
+        {
+            Ok((value, [])) => value,
+            Ok((_, rest)) => return Err(WeightError::TrailingBytes { extra: rest.len() }),
+            Err(e) => return Err(WeightError::Malformed(e)),
+        };
         Self::validate(&header, &tensors)?;
         Ok(Self { header, tensors })
     }

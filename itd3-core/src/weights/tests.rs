@@ -46,11 +46,16 @@ fn file(arch: Arch, encoding: Encoding) -> (Vec<u8>, Params) {
     (encode(&model, &obs, encoding, &layers).unwrap(), p)
 }
 
-/// Re-frames a payload with a correct header so payload-level errors can be crafted.
+/// Re-frames a payload of the memoryless format with a correct header so payload-level errors
+/// can be crafted.
 fn reframe(payload: &[u8]) -> Vec<u8> {
+    reframe_as(MEMORYLESS_FORMAT_VERSION, payload)
+}
+
+fn reframe_as(version: u16, payload: &[u8]) -> Vec<u8> {
     let mut out = Vec::new();
     out.extend_from_slice(&MAGIC);
-    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&version.to_le_bytes());
     out.extend_from_slice(&(payload.len() as u32).to_le_bytes());
     out.extend_from_slice(&crc32(payload).to_le_bytes());
     out.extend_from_slice(payload);
@@ -66,6 +71,46 @@ fn crafted<'x>(edit: impl FnOnce(&mut Header, &mut Vec<Tensor<'x>>)) -> Result<(
     let mut tensors: Vec<Tensor<'x>> = wf.tensors().to_vec();
     edit(&mut header, &mut tensors);
     WeightFile::decode(&encode_raw(&header, &tensors)).map(|_| ())
+}
+
+#[test]
+fn a_memory_is_written_in_the_newest_format_and_none_in_the_old_one() {
+    let (model, obs) = small_model(Arch::Itd3);
+    let p = params(&model);
+    let layers: Vec<LayerParams<'_>> = p
+        .iter()
+        .map(|(w, b)| LayerParams { weight: w, bias: b })
+        .collect();
+    let plain = encode(&model, &obs, Encoding::F32, &layers).unwrap();
+    assert_eq!(plain[4..6], MEMORYLESS_FORMAT_VERSION.to_le_bytes());
+    // the memoryless header is the second format's, field for field
+    let header = WeightFile::decode(&plain).unwrap().header;
+    let old = postcard::to_allocvec(&MemorylessHeader::of(&header).unwrap()).unwrap();
+    assert!(plain[FRAME_LEN..].starts_with(&old));
+    assert_eq!(MemorylessHeader::of(&header).unwrap().header(), header);
+
+    let obs = ObsSpec {
+        memory: crate::obs::Memory::TRACES,
+        ..obs
+    };
+    let model = ModelSpec::new(Arch::Itd3, Preset::Compact, obs.obs_dim());
+    let p = params(&model);
+    let layers: Vec<LayerParams<'_>> = p
+        .iter()
+        .map(|(w, b)| LayerParams { weight: w, bias: b })
+        .collect();
+    for encoding in [Encoding::F32, Encoding::Int8] {
+        let with = encode(&model, &obs, encoding, &layers).unwrap();
+        assert_eq!(with[4..6], FORMAT_VERSION.to_le_bytes());
+        let wf = WeightFile::decode(&with).unwrap();
+        assert_eq!(wf.header.obs, obs);
+        assert_eq!(wf.header.model.obs_dim, 3 + 5 + 3);
+        assert_eq!(upgrade(&with).unwrap(), with);
+        // the same payload under the old version number does not pass for a memoryless file
+        assert!(
+            WeightFile::decode(&reframe_as(MEMORYLESS_FORMAT_VERSION, &with[FRAME_LEN..])).is_err()
+        );
+    }
 }
 
 #[test]
@@ -379,7 +424,9 @@ fn upgrade_rewrites_a_version_1_file_with_every_value_unchanged() {
             .iter()
             .map(|t| (t.name, t.dtype, t.rows, t.cols, t.data))
             .collect();
-        let payload = postcard::to_allocvec(&(current.header, v1_tensors)).unwrap();
+        let payload =
+            postcard::to_allocvec(&(MemorylessHeader::of(&current.header).unwrap(), v1_tensors))
+                .unwrap();
         let mut v1 = MAGIC.to_vec();
         v1.extend_from_slice(&1u16.to_le_bytes());
         v1.extend_from_slice(&(payload.len() as u32).to_le_bytes());

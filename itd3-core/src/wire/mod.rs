@@ -26,10 +26,10 @@ use heapless::Vec;
 use serde::{Deserialize, Serialize};
 
 use crate::weights::crc32;
-use crate::{Encoding, ModelSpec, ObsSpec};
+use crate::{Encoding, History, ModelSpec, ObsSpec};
 
 /// Version of this protocol, exchanged in [`Message::Hello`] and [`BoardInfo`].
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 /// Most raw LiDAR returns one [`Message::Scan`] carries (e.g. a 0.5° LiDAR: 720; 1024 leaves
 /// room for 0.36° ones).
 pub const MAX_SCAN_BEAMS: usize = 1024;
@@ -40,7 +40,7 @@ pub const NO_SEQ: u32 = u32::MAX;
 /// Bytes of the CRC at the end of a decoded frame.
 pub const CRC_LEN: usize = 4;
 /// Longest decoded frame (postcard bytes + CRC) of any message: a full [`Message::Scan`].
-pub const MAX_PAYLOAD: usize = 5 + 1 + 3 + 4 * MAX_SCAN_BEAMS + 4 * 6 + CRC_LEN + 16;
+pub const MAX_PAYLOAD: usize = 5 + 1 + 3 + 4 * MAX_SCAN_BEAMS + 4 * 9 + 1 + CRC_LEN + 16;
 /// Longest encoded frame on the line, delimiter included.
 pub const MAX_FRAME: usize = max_encoded_len(MAX_PAYLOAD) + 1;
 /// Longest decoded frame of a controller's reply ([`Message::Board`] is the longest).
@@ -69,9 +69,9 @@ pub enum Message {
         /// Exactly the model's `obs_dim` floats.
         obs: ObsFloats,
     },
-    /// Host → controller: a raw LiDAR scan plus the goal and the previous action; the
-    /// controller bins it itself (`Policy::act_from_sensors`), as on a robot whose LiDAR is
-    /// wired to the controller.
+    /// Host → controller: a raw LiDAR scan plus the goal and the history of earlier steps;
+    /// the controller bins it itself (`Policy::act_from_sensors`), as on a robot whose LiDAR
+    /// is wired to the controller.
     Scan {
         /// Raw ranges (m), any count up to [`MAX_SCAN_BEAMS`], any values (REP 117).
         ranges: ScanRanges,
@@ -81,8 +81,9 @@ pub enum Message {
         angle_increment: f32,
         /// The goal in the robot frame (m; +x forward, +y left).
         goal_in_robot: [f32; 2],
-        /// The previous normalised action.
-        prev_action: [f32; 2],
+        /// The previous action and the traces (`itd3_core::obs::History`), which the host
+        /// keeps, so the controller holds no state between requests.
+        history: History,
     },
     /// Controller → host: the answer to [`Message::Hello`].
     Board(BoardInfo),

@@ -13,8 +13,16 @@ fn read_all(bytes: &[u8]) -> Vec<Result<(u32, Message), FrameError>> {
     bytes.iter().filter_map(|&b| reader.push(b)).collect()
 }
 
+/// An observation spec with the memory, the longest a board reports.
+fn traced() -> ObsSpec {
+    ObsSpec {
+        memory: crate::obs::Memory::TRACES,
+        ..ObsSpec::DEFAULT
+    }
+}
+
 fn board() -> BoardInfo {
-    let obs = ObsSpec::DEFAULT;
+    let obs = traced();
     BoardInfo {
         protocol: PROTOCOL_VERSION,
         model: ModelSpec::new(Arch::Itd3, Preset::Compact, obs.obs_dim()),
@@ -33,7 +41,11 @@ fn full_scan() -> Message {
         angle_min: -3.1,
         angle_increment: 0.006,
         goal_in_robot: [f32::NAN, -2.0],
-        prev_action: [1.0, -1.0],
+        history: {
+            let mut h = History::NEW;
+            h.record(&traced(), nalgebra::Vector2::new(3.0, 4.0), [1.0, -1.0]);
+            h
+        },
     }
 }
 

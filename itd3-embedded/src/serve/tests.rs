@@ -3,7 +3,7 @@ use itd3_core::wire::{
     cobs_decode_in_place, cobs_encode, decode_payload, frame_to_vec, max_encoded_len, ObsFloats,
     ScanRanges, NO_SEQ,
 };
-use itd3_core::{Arch, ModelSpec, ObsSpec, Preset};
+use itd3_core::{Arch, History, ModelSpec, ObsSpec, Preset};
 
 use crate::scratch_floats;
 
@@ -120,19 +120,23 @@ fn observations_and_scans_give_the_runtimes_actions_bit_for_bit() {
         let ranges: ScanRanges = (0..360)
             .map(|i| 0.3 + ((i * 13 + k as usize) % 97) as f32 * 0.05)
             .collect();
-        let (goal, prev) = ([3.0, -1.0 + k as f32 * 0.1], [0.2, -0.4]);
+        let (goal, prev) = (
+            [3.0, -1.0 + k as f32 * 0.1],
+            History::with_prev_action([0.2, -0.4]),
+        );
         let scan = LidarScan {
             ranges: &ranges,
             angle_min: -core::f32::consts::PI,
             angle_increment: core::f32::consts::TAU / 360.0,
         };
-        let want = reference.act_from_sensors(&scan, RobotFrameVector::new(goal[0], goal[1]), prev);
+        let want =
+            reference.act_from_sensors(&scan, RobotFrameVector::new(goal[0], goal[1]), &prev);
         let msg = Message::Scan {
             ranges: ranges.clone(),
             angle_min: scan.angle_min,
             angle_increment: scan.angle_increment,
             goal_in_robot: goal,
-            prev_action: prev,
+            history: prev,
         };
         let (_, reply) = send(&mut s, 2 * k + 2, &msg);
         let Message::Action { normalized, .. } = reply else {

@@ -9,16 +9,21 @@
 #![no_main]
 
 use cortex_m_rt::entry;
-use itd3_embedded::itd3_core::{Arch, ModelSpec, ObsSpec, Preset};
+use itd3_embedded::itd3_core::{Arch, Memory, ModelSpec, ObsSpec, Preset};
 use itd3_embedded::scratch_floats;
 use itd3_embedded::serve::serve_cortex_m;
 
 static WEIGHTS: &[u8] =
     itd3_embedded::include_weights!(concat!(env!("OUT_DIR"), "/hil-weights.itd3"));
 
-/// The largest model served: ITD3 at paper widths on the default observation (any smaller
-/// one, TD3 or compact, fits too).
-const LARGEST: ModelSpec = ModelSpec::new(Arch::Itd3, Preset::Paper, ObsSpec::DEFAULT.obs_dim());
+/// The largest model served: ITD3 at paper widths on the default observation with traces
+/// (any smaller one, TD3 or compact, fits too).
+const LARGEST: ModelSpec = ModelSpec::new(Arch::Itd3, Preset::Paper, TRACED.obs_dim());
+/// The default observation with the memory's traces, the longest the trainer writes.
+const TRACED: ObsSpec = ObsSpec {
+    memory: Memory::TRACES,
+    ..ObsSpec::DEFAULT
+};
 
 /// The CMSDK APB UART (ARM DDI 0479C, §4.3), polled.
 struct CmsdkUart {

@@ -86,7 +86,11 @@ fn expected(
         angle_increment: msg.angle_increment,
     };
     let pose = Pose2::new(1.0, 2.0, 0.5f64 as f32);
-    policy.act_from_sensors(&scan, pose.to_robot_frame(Point2::new(4.0, 1.0)), prev)
+    policy.act_from_sensors(
+        &scan,
+        pose.to_robot_frame(Point2::new(4.0, 1.0)),
+        &History::with_prev_action(prev),
+    )
 }
 
 use itd3_core::LidarScan;

@@ -183,13 +183,13 @@ impl<L: Link> Board<L> {
         self.action(&Message::Observation { obs })
     }
 
-    /// The action for a raw scan, the goal in the robot frame and the previous action: the
-    /// board bins the scan itself.
+    /// The action for a raw scan, the goal in the robot frame and the history of earlier
+    /// steps (which the host keeps): the board bins the scan itself.
     pub fn act_scan(
         &mut self,
         scan: &itd3_core::LidarScan<'_>,
         goal_in_robot: [f32; 2],
-        prev_action: [f32; 2],
+        history: &itd3_core::History,
     ) -> Result<BoardAction, HilError> {
         let ranges = ScanRanges::from_slice(scan.ranges).map_err(|_| {
             HilError::Setup(format!(
@@ -202,7 +202,7 @@ impl<L: Link> Board<L> {
             angle_min: scan.angle_min,
             angle_increment: scan.angle_increment,
             goal_in_robot,
-            prev_action,
+            history: *history,
         })
     }
 
@@ -377,7 +377,7 @@ pub fn run_episodes<L: Link>(
             Input::Observation => board.act_observation(obs)?,
             Input::Scan => {
                 let goal = env.pose().to_robot_frame(env.goal());
-                board.act_scan(&env.scan(), [goal.x, goal.y], env.prev_action())?
+                board.act_scan(&env.scan(), [goal.x, goal.y], env.history())?
             }
         };
         host.act(obs, &mut host_action);

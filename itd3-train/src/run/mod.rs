@@ -739,8 +739,8 @@ impl Policy for RuntimePolicy<'_> {
 
 /// The world as a weight file's policy reads it: the world's LiDAR (its returns per turn,
 /// range, noise, dropout) binned into the file's observation bins, as a robot's runtime bins
-/// its own scan with the file's spec. The bin count belongs to the policy, not to the room
-/// (docs/design.md §1); any other difference of observation spec is still refused by
+/// its own scan with the file's spec, with the file's observation memory. The bin count and
+/// the memory belong to the policy, not to the room (docs/design.md §1); any other difference of observation spec is still refused by
 /// [`RuntimePolicy::load`]. Returns the world and, if its bins were changed, the world's own
 /// bin count.
 pub fn world_for_weights(
@@ -749,12 +749,14 @@ pub fn world_for_weights(
 ) -> Result<(WorldConfig, Option<usize>), RunError> {
     let file = itd3_core::weights::WeightFile::decode(bytes)
         .map_err(|e| RunError::Weights(e.to_string()))?;
-    let beams = file.header.obs.beams;
+    let obs = file.header.obs;
     let mut world = world.clone();
-    if world.sensor.beams == beams {
+    world.sensor.memory = crate::env::world::MemoryConfig::of(obs.memory);
+    if world.sensor.beams == obs.beams {
+        world.validate()?;
         return Ok((world, None));
     }
-    let own = std::mem::replace(&mut world.sensor.beams, beams);
+    let own = std::mem::replace(&mut world.sensor.beams, obs.beams);
     world.validate()?;
     Ok((world, Some(own)))
 }
@@ -1036,6 +1038,33 @@ mod tests {
             world_for_weights(&room, &bytes[..bytes.len() / 2]),
             Err(RunError::Weights(_))
         ));
+    }
+
+    /// A policy trained with the observation's traces reads them in every room: the memory,
+    /// like the bin count, comes from the weight file.
+    #[test]
+    fn a_world_observes_with_the_weight_files_memory() {
+        let mut cfg = tiny_config_for_tests();
+        cfg.world.sensor.memory = Some(crate::env::world::MemoryConfig::TRACES);
+        let agent = AnyAgent::new(&cfg, obs_dim(&cfg.world));
+        let bytes = weight_file(&agent, &cfg.world.obs_spec(), Encoding::Int8).unwrap();
+        let room = WorldConfig::from_path(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/office.toml"),
+        )
+        .unwrap();
+        assert!(RuntimePolicy::load(&bytes, &room.obs_spec()).is_err());
+        let (traced, own) = world_for_weights(&room, &bytes).unwrap();
+        assert_eq!(own, None);
+        assert_eq!(traced.sensor.memory, cfg.world.sensor.memory);
+        assert_eq!(evaluate_file(&bytes, &traced, 2, 7).unwrap().episodes, 2);
+        // and a memoryless file takes the memory away from a world file that names one
+        let plain = weight_file(&agent_without_memory(), &room.obs_spec(), Encoding::F32).unwrap();
+        assert_eq!(world_for_weights(&traced, &plain).unwrap().0, room);
+    }
+
+    fn agent_without_memory() -> AnyAgent {
+        let cfg = tiny_config_for_tests();
+        AnyAgent::new(&cfg, obs_dim(&cfg.world))
     }
 
     /// Training and validation episodes run to `training_episode_steps`; the world, which the

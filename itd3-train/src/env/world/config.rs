@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use itd3_core::{ActionBounds, ObsSpec};
+use itd3_core::{ActionBounds, Memory, ObsSpec};
 use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
@@ -82,6 +82,51 @@ pub struct SensorConfig {
     pub dropout: f32,
     /// Goal distances are divided by this (m) and clipped to 1 in the observation.
     pub goal_distance_scale: f32,
+    /// Traces of the recent past after the observation's base features (`[sensor.memory]`,
+    /// docs/design.md §1); absent, the default, for none. Like `beams`, it belongs to the
+    /// policy: `eval` and `hil` take it from the weight file.
+    #[serde(default)]
+    pub memory: Option<MemoryConfig>,
+}
+
+/// The observation's traces (`itd3_core::obs::Memory::Traces`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MemoryConfig {
+    /// Weight of the old average per step, in `(0, 1)` (0.98: a time constant of 50 steps).
+    pub decay: f32,
+    /// Metres of fall of the goal distance below its average that read as 1.
+    pub progress_scale: f32,
+}
+
+impl MemoryConfig {
+    /// The traces our runs use ([`itd3_core::obs::Memory::TRACES`]).
+    pub const TRACES: Self = Self {
+        decay: 0.98,
+        progress_scale: 2.5,
+    };
+
+    /// The observation memory these settings describe.
+    pub fn memory(self) -> Memory {
+        Memory::Traces {
+            decay: self.decay,
+            progress_scale: self.progress_scale,
+        }
+    }
+
+    /// The settings of an observation memory; `None` for none.
+    pub fn of(memory: Memory) -> Option<Self> {
+        match memory {
+            Memory::None => None,
+            Memory::Traces {
+                decay,
+                progress_scale,
+            } => Some(Self {
+                decay,
+                progress_scale,
+            }),
+        }
+    }
 }
 
 /// Returns per turn of the simulated LiDAR unless a world file says otherwise.
@@ -308,6 +353,7 @@ impl Default for WorldConfig {
                 noise_std: 0.0,
                 dropout: 0.0,
                 goal_distance_scale: 15.0,
+                memory: None,
             },
             episode: EpisodeConfig {
                 max_steps: 500,
@@ -373,6 +419,10 @@ impl WorldConfig {
                 max_linear: self.robot.max_linear,
                 max_angular: self.robot.max_angular,
             },
+            memory: self
+                .sensor
+                .memory
+                .map_or(Memory::None, MemoryConfig::memory),
         }
     }
 
@@ -531,6 +581,15 @@ impl WorldConfig {
             0.0,
             false,
         )?;
+        if let Some(m) = self.sensor.memory {
+            if !(m.decay > 0.0 && m.decay < 1.0) {
+                return Err(invalid(
+                    "sensor.memory.decay",
+                    format!("must be in (0, 1), got {}", m.decay),
+                ));
+            }
+            check("sensor.memory.progress_scale", m.progress_scale, 0.0, false)?;
+        }
         if self.episode.max_steps == 0 {
             return Err(invalid("episode.max_steps", "must be at least 1"));
         }

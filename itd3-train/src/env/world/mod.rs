@@ -8,8 +8,8 @@ mod reach;
 mod shapes;
 
 pub use config::{
-    EpisodeConfig, ObstacleRule, ProgressMetric, Region, RewardConfig, RobotConfig, Room,
-    SensorConfig, WorldConfig, WorldError, DEFAULT_RAYS,
+    EpisodeConfig, MemoryConfig, ObstacleRule, ProgressMetric, Region, RewardConfig, RobotConfig,
+    Room, SensorConfig, WorldConfig, WorldError, DEFAULT_RAYS,
 };
 pub use generator::{GeneratorConfig, Layout};
 pub use lidar::Lidar;
@@ -19,7 +19,7 @@ pub use shapes::{Circle, Segment};
 use std::f32::consts::PI;
 
 use itd3_core::action::clamp_unit;
-use itd3_core::{LidarScan, ObsSpec, Pose2};
+use itd3_core::{History, LidarScan, ObsSpec, Pose2};
 use nalgebra::{Point2, Vector2};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -76,7 +76,8 @@ pub struct NavWorld {
     ranges: Vec<f32>,
     pose: Pose2,
     goal: Point2<f32>,
-    prev_action: [f32; 2],
+    /// The previous action and the observation's traces, as a robot's controller keeps them.
+    history: History,
     /// The goal distance the last progress reward measured to (`reward.progress_metric`).
     prev_distance: f32,
     /// Free-path distances to this episode's goal, with `progress_metric = geodesic`.
@@ -96,7 +97,7 @@ struct SavedEpisode {
     seed: u64,
     pose: [f32; 3],
     goal: [f32; 2],
-    prev_action: [f32; 2],
+    history: History,
     prev_distance: f32,
     steps: usize,
 }
@@ -117,7 +118,7 @@ impl NavWorld {
             obs_spec,
             pose: Pose2::new(0.0, 0.0, 0.0),
             goal: Point2::new(0.0, 0.0),
-            prev_action: [0.0; 2],
+            history: History::NEW,
             prev_distance: 0.0,
             field: None,
             steps: 0,
@@ -197,7 +198,12 @@ impl NavWorld {
 
     /// The previous normalised action, as the observation carries it.
     pub fn prev_action(&self) -> [f32; 2] {
-        self.prev_action
+        self.history.prev_action()
+    }
+
+    /// What the observation remembers of earlier steps (the previous action, the traces).
+    pub fn history(&self) -> &History {
+        &self.history
     }
 
     /// Steps taken this episode.
@@ -216,7 +222,7 @@ impl NavWorld {
     /// observes. `cells` are this layout's free cells if the caller has them (a reset's
     /// reachability check), so they are not rasterised twice.
     fn begin_episode(&mut self, cells: Option<FreeCells>, obs: &mut [f32]) {
-        self.prev_action = [0.0; 2];
+        self.history.reset();
         self.steps = 0;
         self.measure_from_start(cells);
         self.observe(obs);
@@ -342,7 +348,7 @@ impl NavWorld {
                 &self.scan(),
                 &self.pose,
                 self.goal,
-                self.prev_action,
+                &self.history,
                 &mut obs[..n],
             )
             .expect("observation buffer has obs_dim floats");
@@ -496,7 +502,7 @@ impl Env for NavWorld {
             seed: self.episode_seed,
             pose: [p.position.x, p.position.y, p.heading],
             goal: [self.goal.x, self.goal.y],
-            prev_action: self.prev_action,
+            history: self.history,
             prev_distance: self.prev_distance,
             steps: self.steps,
         };
@@ -514,7 +520,7 @@ impl Env for NavWorld {
             self.goal = goal;
             self.measure_from_start(None);
         }
-        self.prev_action = s.prev_action;
+        self.history = s.history;
         self.prev_distance = s.prev_distance;
         self.steps = s.steps;
         self.observe(obs);
@@ -534,8 +540,10 @@ impl NavWorld {
     /// uses). [`Env::step`] is this with `v` scaled from `a`.
     pub fn step_velocity(&mut self, v: itd3_core::Velocity, a: [f32; 2], obs: &mut [f32]) -> Step {
         let robot = self.config.robot;
+        // the action answers the observation of the pose it was chosen at
+        let goal_seen = self.pose.to_robot_frame(self.goal);
+        self.history.record(&self.obs_spec, goal_seen, a);
         self.pose = integrate(self.pose, v.linear, v.angular, robot.dt);
-        self.prev_action = a;
         self.steps += 1;
         self.observe(obs);
 

@@ -135,6 +135,56 @@ fn timeout_is_a_truncation() {
     }
 }
 
+/// With `[sensor.memory]` the observation is the memoryless one with the traces of a
+/// `History` that records every action against the goal of the observation it answered, as a
+/// robot's controller does; a saved episode continues with its traces.
+#[test]
+fn a_world_with_memory_observes_the_traces_a_controller_keeps() {
+    let plain_cfg = WorldConfig::default();
+    let mut cfg = plain_cfg.clone();
+    cfg.sensor.memory = Some(MemoryConfig::TRACES);
+    let toml_text = toml::to_string(&cfg).unwrap();
+    assert!(toml_text.contains("[sensor.memory]"), "{toml_text}");
+    assert!(!toml::to_string(&plain_cfg).unwrap().contains("memory"));
+    let (mut w, mut plain) = (
+        NavWorld::new(cfg).unwrap(),
+        NavWorld::new(plain_cfg).unwrap(),
+    );
+    let spec = *w.obs_spec();
+    assert_eq!(spec.memory, itd3_core::Memory::TRACES);
+    let (mut o, mut p) = (buf(&w), buf(&plain));
+    assert_eq!((o.len(), p.len()), (32, 29));
+    w.reset(5, &mut o);
+    plain.reset(5, &mut p);
+    assert_eq!(&o[29..], &[0.0; 3]);
+    let mut h = History::NEW;
+    let mut saved = None;
+    let mut moved_closer = false;
+    for k in 0..60 {
+        // steer at the goal, with a wobble
+        let g = w.pose().to_robot_frame(w.goal());
+        let act = [0.6, 2.0 * g.y.atan2(g.x) + 0.2 * ((k % 3) as f32 - 1.0)];
+        h.record(&spec, g, act);
+        let (s, _) = (w.step(&act, &mut o), plain.step(&act, &mut p));
+        assert_eq!(&o[..29], &p[..], "the traces only append");
+        let want = h.trace_features(&spec, w.pose().to_robot_frame(w.goal()));
+        assert_eq!(&o[29..], &want);
+        moved_closer |= want[2] > 0.05;
+        if k == 20 {
+            saved = Some((w.save_episode(), o.clone()));
+        }
+        if s.done() {
+            break;
+        }
+    }
+    assert!(moved_closer, "the progress trace never rose");
+    let (bytes, at_save) = saved.unwrap();
+    let mut again = NavWorld::new(w.config().clone()).unwrap();
+    let mut o2 = buf(&again);
+    again.load_episode(&bytes, &mut o2).unwrap();
+    assert_eq!(o2, at_save);
+}
+
 #[test]
 fn same_seed_same_episode_bit_for_bit() {
     let mut c = WorldConfig::default();
@@ -279,6 +329,24 @@ fn every_world_file_error_names_the_field() {
         (
             err_of(|c| c.sensor.goal_distance_scale = 0.0),
             "sensor.goal_distance_scale",
+        ),
+        (
+            err_of(|c| {
+                c.sensor.memory = Some(MemoryConfig {
+                    decay: 1.0,
+                    progress_scale: 2.5,
+                })
+            }),
+            "sensor.memory.decay",
+        ),
+        (
+            err_of(|c| {
+                c.sensor.memory = Some(MemoryConfig {
+                    decay: 0.98,
+                    progress_scale: f32::NAN,
+                })
+            }),
+            "sensor.memory.progress_scale",
         ),
         (err_of(|c| c.episode.max_steps = 0), "episode.max_steps"),
         (
