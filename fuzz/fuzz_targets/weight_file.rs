@@ -1,10 +1,11 @@
 //! Feeds arbitrary bytes to the weight-file decoder and the runtime's loader, both as a raw
 //! file and as a payload framed with a correct header and CRC (so the fuzzer reaches the
-//! postcard and validation layers instead of stopping at the checksum), and to the format-1
-//! upgrader, whose output must then load. Any panic is a bug.
+//! postcard and validation layers instead of stopping at the checksum) in each format version
+//! (3, with an observation memory; 2, without; 1, for the upgrader, whose output must then
+//! load). Any panic is a bug.
 #![no_main]
 
-use itd3_core::weights::{crc32, FORMAT_VERSION, MAGIC};
+use itd3_core::weights::{crc32, FORMAT_VERSION, MAGIC, MEMORYLESS_FORMAT_VERSION};
 use itd3_core::WeightFile;
 use itd3_embedded::Policy;
 use libfuzzer_sys::fuzz_target;
@@ -28,11 +29,13 @@ fuzz_target!(|data: &[u8]| {
     exercise(data);
     let mut framed = Vec::with_capacity(data.len() + 14);
     framed.extend_from_slice(&MAGIC);
-    framed.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-    // every other fuzz input is framed as format 1, for the upgrader
-    if data.first().is_some_and(|b| b & 1 == 1) {
-        framed[4..6].copy_from_slice(&1u16.to_le_bytes());
-    }
+    // the first byte picks the format version the payload is framed as
+    let version = match data.first().map(|b| b % 3) {
+        Some(0) => FORMAT_VERSION,
+        Some(1) => 1,
+        _ => MEMORYLESS_FORMAT_VERSION,
+    };
+    framed.extend_from_slice(&version.to_le_bytes());
     framed.extend_from_slice(&(data.len() as u32).to_le_bytes());
     framed.extend_from_slice(&crc32(data).to_le_bytes());
     framed.extend_from_slice(data);

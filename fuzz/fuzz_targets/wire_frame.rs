@@ -7,8 +7,8 @@
 
 use itd3_core::weights::crc32;
 use itd3_core::wire::{
-    cobs_decode_in_place, cobs_encode, decode_payload, encode_frame, max_encoded_len,
-    FrameReader, Message, MAX_FRAME, MAX_PAYLOAD, MAX_REPLY_FRAME, PROTOCOL_VERSION,
+    cobs_decode_in_place, cobs_encode, decode_payload, encode_frame, max_encoded_len, FrameReader,
+    Message, MAX_FRAME, MAX_PAYLOAD, MAX_REPLY_FRAME, PROTOCOL_VERSION,
 };
 use itd3_embedded::serve::{NoCycleCounter, Server};
 use libfuzzer_sys::fuzz_target;
@@ -40,7 +40,10 @@ fn frames_in(bytes: &[u8]) -> usize {
             if let Ok((seq, msg)) = r {
                 let n = encode_frame(seq, &msg, &mut scratch, &mut out).expect("re-encodes");
                 let mut again = FrameReader::<MAX_FRAME>::new();
-                let back = out[..n].iter().find_map(|&b| again.push(b)).expect("a frame");
+                let back = out[..n]
+                    .iter()
+                    .find_map(|&b| again.push(b))
+                    .expect("a frame");
                 let (s, m): (u32, Message) = back.expect("decodes");
                 let mut out2 = vec![0u8; MAX_FRAME];
                 let n2 = encode_frame(s, &m, &mut scratch, &mut out2).unwrap();
@@ -55,7 +58,9 @@ fuzz_target!(|data: &[u8]| {
     let mut server = Server::<'static, 2048>::new(WEIGHTS);
     // start a session so that requests reach the policy
     let (mut scratch, mut out) = (vec![0u8; MAX_PAYLOAD], vec![0u8; MAX_FRAME]);
-    let hello = Message::Hello { protocol: PROTOCOL_VERSION };
+    let hello = Message::Hello {
+        protocol: PROTOCOL_VERSION,
+    };
     let n = encode_frame(0, &hello, &mut scratch, &mut out).unwrap();
     assert_eq!(serve(&mut server, &out[..n]), 1);
 

@@ -31,6 +31,10 @@
 //! | TD3 paper (h 256) | 295,944 / 77,584 | 2,172 | 73,472 |
 //! | TD3 compact (h 64) | 24,840 / 7,120 | 636 | 6,080 |
 //!
+//! A policy trained with the observation's traces (`itd3_core::Memory::TRACES`, 32 features)
+//! has three more inputs to its first layers: ITD3 compact then takes 100,360 / 27,792 bytes of
+//! flash and 1,416 bytes of scratch, and the caller keeps a 24-byte `itd3_core::History`.
+//!
 //! Flash holds the weight file (the tensor bytes above plus a header of a few hundred bytes)
 //! and the code; RAM is the `Policy` value: its scratch (`4 · scratch_floats`) plus the
 //! layer views (a few hundred bytes). The figures come from `itd3_core::ModelSpec`'s `const`

@@ -362,5 +362,16 @@ mod tests {
                 (f32b, i8b, ram, macs)
             );
         }
+        // with the observation's traces (32 features)
+        let traced = ObsSpec {
+            memory: itd3_core::Memory::TRACES,
+            ..ObsSpec::DEFAULT
+        };
+        let m = ModelSpec::new(Arch::Itd3, Preset::Compact, traced.obs_dim());
+        assert_eq!(
+            (m.f32_bytes(), m.int8_bytes(), 4 * scratch_floats(&m)),
+            (100_360, 27_792, 1_416)
+        );
+        assert_eq!(core::mem::size_of::<History>(), 24);
     }
 }

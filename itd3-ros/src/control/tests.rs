@@ -222,3 +222,57 @@ impl Lossy for Command {
         }
     }
 }
+
+/// A policy with the observation's traces: the controller keeps the history a robot's loop
+/// must, recording each action against the goal it answered, and a new goal clears it.
+#[test]
+fn a_policy_with_memory_drives_with_the_history_it_records() {
+    use itd3_core::{Arch, Encoding, Memory, ModelSpec, Preset};
+    let obs = ObsSpec {
+        memory: Memory::TRACES,
+        ..ObsSpec::DEFAULT
+    };
+    let model = ModelSpec::new(Arch::Itd3, Preset::Compact, obs.obs_dim());
+    let bytes = itd3_core::weights::synthetic(&model, &obs, Encoding::F32, 11, 1.0).unwrap();
+    let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+    let mut c = Controller::new(Policy::new(bytes).unwrap(), config());
+    let mut reference = Policy::<'static, SCRATCH>::new(bytes).unwrap();
+    let t0 = Instant::now();
+    c.on_goal(goal(4.0, 1.0, "odom"));
+    let mut history = History::NEW;
+    for k in 0..8 {
+        let t = t0 + Duration::from_millis(100 * k as u64);
+        let pose = Pose2::new(1.0 + 0.2 * k as f32, 2.0, 0.5);
+        c.on_odometry(odom(pose.position.x as f64, 2.0, 0.5), t);
+        c.on_scan(laser(k), t);
+        let msg = laser(k);
+        let scan = LidarScan {
+            ranges: &msg.ranges,
+            angle_min: 0.0,
+            angle_increment: msg.angle_increment,
+        };
+        let g = pose.to_robot_frame(Point2::new(4.0, 1.0));
+        let want = reference.act_from_sensors(&scan, g, &history);
+        history.record(&obs, g, want.normalized);
+        let Some(Command::Drive { normalized, .. }) = c.decide(t) else {
+            panic!("no drive at step {k}")
+        };
+        assert_eq!(normalized, want.normalized, "step {k}");
+    }
+    assert_ne!(history, History::NEW);
+    // a new goal: the next action is a first step's again
+    c.on_goal(goal(4.0, 1.0, "odom"));
+    let t = t0 + Duration::from_millis(900);
+    c.on_scan(laser(3), t);
+    let msg = laser(3);
+    let scan = LidarScan {
+        ranges: &msg.ranges,
+        angle_min: 0.0,
+        angle_increment: msg.angle_increment,
+    };
+    let g = Pose2::new(1.0 + 0.2 * 7.0, 2.0, 0.5).to_robot_frame(Point2::new(4.0, 1.0));
+    let fresh = reference.act_from_sensors(&scan, g, &History::NEW);
+    assert!(
+        matches!(c.decide(t), Some(Command::Drive { normalized, .. }) if normalized == fresh.normalized)
+    );
+}
