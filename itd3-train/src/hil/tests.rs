@@ -11,7 +11,12 @@ use itd3_embedded::serve::{NoCycleCounter, Server};
 use super::*;
 use crate::run::evaluate_file;
 
-const LARGEST: ModelSpec = ModelSpec::new(Arch::Itd3, Preset::Paper, ObsSpec::DEFAULT.obs_dim());
+/// The largest model a board serves: ITD3 paper on the default observation with traces.
+const LARGEST: ModelSpec = ModelSpec::new(Arch::Itd3, Preset::Paper, TRACED.obs_dim());
+const TRACED: ObsSpec = ObsSpec {
+    memory: itd3_core::Memory::TRACES,
+    ..ObsSpec::DEFAULT
+};
 
 fn shipped(name: &str) -> Vec<u8> {
     std::fs::read(format!("{}/../weights/{name}", env!("CARGO_MANIFEST_DIR"))).unwrap()
@@ -60,6 +65,29 @@ fn episodes_driven_by_the_board_match_eval_for_f32_and_int8_and_both_inputs() {
             drop(b);
             thread.join().unwrap();
         }
+    }
+}
+
+/// A policy with an observation memory (format 3): from raw scans the board acts on the
+/// history the host keeps and sends, and the episodes are `eval`'s, action for action.
+#[test]
+fn a_policy_with_memory_is_driven_from_scans_with_the_hosts_history() {
+    let path = format!(
+        "{}/../docs/results/runs-memory-td3/td3-seed2/policy.itd3",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let weights = std::fs::read(path).unwrap();
+    let (world, _) = crate::run::world_for_weights(&WorldConfig::default(), &weights).unwrap();
+    assert_eq!(world.obs_spec().memory, itd3_core::Memory::TRACES);
+    let want = evaluate_file(&weights, &world, 10, 7).unwrap();
+    for input in [Input::Scan, Input::Observation] {
+        let (link, thread) = board(weights.clone());
+        let mut b = Board::connect(link, TIMEOUT, None).unwrap();
+        let r = run_episodes(&mut b, &weights, &world, 10, 7, input).unwrap();
+        assert_eq!(r.eval, want, "{input:?}");
+        assert_eq!(r.mismatches, 0, "{input:?}");
+        drop(b);
+        thread.join().unwrap();
     }
 }
 
