@@ -5,7 +5,8 @@
 //! - [`spec`]: model widths ([`ModelSpec`]) and the sizes derived from them, usable in `const`
 //!   contexts so firmware can size its buffers at compile time;
 //! - [`obs`]: the observation layout ([`ObsSpec`]) and the one pipeline that turns a raw LiDAR
-//!   scan, a pose, a goal and the previous action into the network input;
+//!   scan, a pose, a goal and the [`History`] of earlier steps (the previous action, optional
+//!   traces) into the network input;
 //! - [`action`]: scaling of the policy's `[-1, 1]^2` output to wheel-level velocities;
 //! - [`geometry`]: 2D poses on nalgebra's fixed-size types;
 //! - [`math`]: the scalar reference maths (ReLU, tanh, AvgL1Norm, int8 quantisation);

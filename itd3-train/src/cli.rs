@@ -1042,7 +1042,8 @@ fn upgrade(args: UpgradeArgs) -> Result<(), RunError> {
         })?;
         let current = itd3_core::weights::upgrade(&bytes)
             .map_err(|e| RunError::Weights(format!("{}: {e}", path.display())))?;
-        let version = itd3_core::weights::FORMAT_VERSION;
+        // memoryless files stay format 2, files with an observation memory are format 3
+        let version = u16::from_le_bytes([current[4], current[5]]);
         if current == bytes {
             out!("{}: already format version {version}", path.display());
         } else {
