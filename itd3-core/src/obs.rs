@@ -110,7 +110,7 @@ pub const MEMORY_FEATURES: usize = 3;
 /// [`Memory`]. A controller keeps one, calls [`History::record`] with every action it sends,
 /// and [`History::reset`] when a new goal begins an episode. Readings that are not finite
 /// never enter it.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct History {
     prev_action: [f32; 2],
     action_trace: [f32; 2],

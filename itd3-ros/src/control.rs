@@ -241,8 +241,8 @@ impl<'a> Controller<'a> {
         };
         let action = self.policy.act_from_sensors(&scan, goal, &self.history);
         self.scan_used = true;
-        let spec = *self.policy.obs_spec();
-        self.history.record(&spec, goal, action.normalized);
+        self.history
+            .record(self.policy.obs_spec(), goal, action.normalized);
         self.last_drive = Some(now);
         Some(Command::Drive {
             twist: Twist::planar(

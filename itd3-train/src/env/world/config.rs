@@ -100,11 +100,8 @@ pub struct MemoryConfig {
 }
 
 impl MemoryConfig {
-    /// The traces our runs use ([`itd3_core::obs::Memory::TRACES`]).
-    pub const TRACES: Self = Self {
-        decay: 0.98,
-        progress_scale: 2.5,
-    };
+    /// The traces our runs use, [`itd3_core::obs::Memory::TRACES`]'s settings.
+    pub const TRACES: Self = Self::of(Memory::TRACES).unwrap();
 
     /// The observation memory these settings describe.
     pub fn memory(self) -> Memory {
@@ -115,7 +112,7 @@ impl MemoryConfig {
     }
 
     /// The settings of an observation memory; `None` for none.
-    pub fn of(memory: Memory) -> Option<Self> {
+    pub const fn of(memory: Memory) -> Option<Self> {
         match memory {
             Memory::None => None,
             Memory::Traces {
