@@ -18,6 +18,7 @@ use crate::report::failures::{evaluate_failures, FailureReport};
 use crate::report::plot::{draw_curves, draw_run, Curve};
 use crate::report::render::{draw_episodes, EpisodeTrace};
 use crate::report::ship::{evaluate_rooms, test_rooms, ShippedFile};
+use crate::rl::agent::Agent;
 use crate::rl::eval::{evaluate, EvalReport};
 use crate::rl::seeds::EpisodeSet;
 use crate::rl::train::{LoopState, MetricsRow, Trainer};
@@ -209,6 +210,12 @@ struct TrainArgs {
     /// during training (0.1 as in TD3 and the paper; the README measures 0.2).
     #[arg(long, default_value_t = DEFAULT_EXPLORATION_NOISE)]
     exploration_noise: f32,
+    /// Rate of the policy average (ours): every actor update, an average of the policy's
+    /// parameters moves towards them by this fraction, and validation and the exported weight
+    /// file use the average (exploration and learning the online parameters); 0: none, the
+    /// paper's deployed actor.
+    #[arg(long, default_value_t = 0.0)]
+    policy_average: f32,
     /// Give the critics, never the actor, privileged features of the training world: the
     /// free-path distance to the goal and its direction (an asymmetric actor-critic, ours;
     /// the policy and its weight file are unchanged).
@@ -356,6 +363,12 @@ struct CompareArgs {
     /// during training (0.1 as in TD3 and the paper; the README measures 0.2).
     #[arg(long, default_value_t = DEFAULT_EXPLORATION_NOISE)]
     exploration_noise: f32,
+    /// Rate of the policy average (ours): every actor update, an average of the policy's
+    /// parameters moves towards them by this fraction, and validation and the exported weight
+    /// file use the average (exploration and learning the online parameters); 0: none, the
+    /// paper's deployed actor.
+    #[arg(long, default_value_t = 0.0)]
+    policy_average: f32,
     /// Train every run with a privileged critic (as `train --privileged-critic`).
     #[arg(long)]
     privileged_critic: bool,
@@ -512,6 +525,7 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     cfg.world.reward.progress_metric = args.progress_metric;
     cfg.agent.td3.value_clip_every = args.value_clip_every;
     cfg.train.exploration_noise = args.exploration_noise;
+    cfg.agent.td3.policy_average = args.policy_average;
     cfg.agent.td3.privileged_critic = args.privileged_critic;
     cfg.train.n_step = args.n_step;
     cfg.training_episode_steps =
@@ -657,8 +671,10 @@ fn run_training(
             }
             BestPolicy::offer(&mut best, &row, &trainer.agent);
             if snapshots {
-                let bytes = weight_file(&trainer.agent, &cfg.world.obs_spec(), Encoding::F32)
-                    .map_err(|e| RunError::Weights(e.to_string()))?;
+                trainer.agent.swap_deployed();
+                let bytes = weight_file(&trainer.agent, &cfg.world.obs_spec(), Encoding::F32);
+                trainer.agent.swap_deployed();
+                let bytes = bytes.map_err(|e| RunError::Weights(e.to_string()))?;
                 crate::run::write_atomic(&dir.snapshot(row.step), &bytes)?;
             }
             write_metrics(&dir.metrics(), &trainer.state.metrics)?;
@@ -674,8 +690,8 @@ fn run_training(
     }
     bar.finish_and_clear();
     let wall = trainer.wall_seconds();
-    // export the policy with the best validation result
-    let (kept, kept_step) = match best {
+    // export the policy with the best validation result, as it was validated
+    let (mut kept, kept_step) = match best {
         Some(b) => {
             let mut a = AnyAgent::new(cfg, obs_dim(&cfg.world));
             a.restore(b.agent).map_err(RunError::Run)?;
@@ -683,6 +699,7 @@ fn run_training(
         }
         None => (trainer.agent, trainer.state.step),
     };
+    kept.swap_deployed();
     finish_run(dir, cfg, &kept, kept_step, &trainer.state.metrics, wall)
 }
 
@@ -1016,6 +1033,7 @@ fn export(args: ExportArgs) -> Result<(), RunError> {
     let ck = read_checkpoint(&dir.checkpoint())?;
     let mut agent = AnyAgent::new(&ck.config, obs_dim(&ck.config.world));
     agent.restore(ck.agent).map_err(RunError::Run)?;
+    agent.swap_deployed();
     let enc = if args.int8 {
         Encoding::Int8
     } else {
@@ -1070,6 +1088,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         progress_metric: args.progress_metric,
         value_clip_every: args.value_clip_every,
         exploration_noise: args.exploration_noise,
+        policy_average: args.policy_average,
         privileged_critic: args.privileged_critic,
         n_step: args.n_step,
         training_episode_steps: args.training_episode_steps,
@@ -1554,6 +1573,7 @@ mod tests {
         assert_eq!(c.progress_metric, t.progress_metric);
         assert_eq!(c.value_clip_every, t.value_clip_every);
         assert_eq!(c.exploration_noise, t.exploration_noise);
+        assert_eq!(c.policy_average, t.policy_average);
         assert_eq!(c.privileged_critic, t.privileged_critic);
         assert_eq!(c.n_step, t.n_step);
         assert_eq!(c.training_episode_steps, t.training_episode_steps);

@@ -36,4 +36,9 @@ pub trait Agent: Policy {
     fn batch_size(&self) -> usize;
     /// The discount `γ` its TD target uses (n-step returns sum rewards with it).
     fn gamma(&self) -> f32;
+    /// Swaps the parameters of the policy it deploys (validation, export) with the online ones
+    /// it explores and learns with; a second call swaps them back. They differ only with a
+    /// policy average (`agent.td3.policy_average`; docs/design.md §3); otherwise this does
+    /// nothing. Never update while swapped.
+    fn swap_deployed(&mut self) {}
 }

@@ -18,7 +18,9 @@
 //!    plus the saturation penalty, one Adam step;
 //! 8. (ITD3) one Adam step of the latent networks, last, so every earlier step saw the latents
 //!    as they were at the start of the update;
-//! 9. every `policy_delay` updates, every target copy moves by τ.
+//! 9. every `policy_delay` updates, every target copy moves by τ, and with a policy average
+//!    (`policy_average > 0`, ours) the average of the deployed networks (ITD3's latent
+//!    networks and the actor) moves towards them by that rate: [`Agent::swap_deployed`].
 //!
 //! **Parallel strategy:** the batch is split into one shard of rows per thread. Every per-row
 //! step runs on all shards at once, each matmul single-threaded (which uses small matmuls far
@@ -53,15 +55,36 @@ pub struct Trainable {
     pub target: Vec<f32>,
     /// Optimiser state.
     pub adam: Adam,
+    /// Slow average of the parameters, the policy validation and export read with a policy
+    /// average (`agent.td3.policy_average`; docs/design.md §3); empty without one, and always
+    /// for the critics, which are never deployed.
+    pub average: Vec<f32>,
 }
 
 impl Trainable {
-    /// Initialised parameters, target equal to them, fresh optimiser.
+    /// Initialised parameters, target equal to them, fresh optimiser, no average.
     pub fn new(params: Vec<f32>, lr: f32) -> Self {
         Self {
             target: params.clone(),
             adam: Adam::new(params.len(), lr),
+            average: Vec::new(),
             params,
+        }
+    }
+
+    /// The same, with an average starting at the initial parameters.
+    fn averaged(params: Vec<f32>, lr: f32) -> Self {
+        Self {
+            average: params.clone(),
+            ..Self::new(params, lr)
+        }
+    }
+
+    /// Swaps the parameters with their average (a second call swaps them back); without an
+    /// average, nothing.
+    fn swap_average(&mut self) {
+        if !self.average.is_empty() {
+            std::mem::swap(&mut self.params, &mut self.average);
         }
     }
 
@@ -81,6 +104,13 @@ impl Trainable {
                     "checkpoint network has {len} {what}, the configuration gives {want}"
                 ));
             }
+        }
+        let (have, want) = (restored.average.len(), self.average.len());
+        if have != want {
+            return Err(format!(
+                "checkpoint network has {have} averaged parameters, the configuration gives \
+                 {want} (agent.td3.policy_average differs)"
+            ));
         }
         Ok(())
     }
@@ -356,8 +386,14 @@ impl<N: Networks> ActorCritic<N> {
         seed: u64,
         threads: usize,
     ) -> Self {
-        let latent = init.latent.map(|(p, lr)| Trainable::new(p, lr));
-        let actor = Trainable::new(init.actor, cfg.actor_lr);
+        // the deployed networks carry an average with a policy average
+        let deployed = if cfg.policy_average > 0.0 {
+            Trainable::averaged
+        } else {
+            Trainable::new
+        };
+        let latent = init.latent.map(|(p, lr)| deployed(p, lr));
+        let actor = deployed(init.actor, cfg.actor_lr);
         let [c0, c1] = init.critics;
         let critics = [
             Trainable::new(c0, cfg.critic_lr),
@@ -698,10 +734,22 @@ impl<N: Networks> Agent for ActorCritic<N> {
         // Step 9: the delayed soft update of every target copy.
         if delayed {
             let [c0, c1] = critics;
-            for net in latent.iter_mut().chain([actor, c0, c1]) {
+            for net in latent.iter_mut().chain([&mut *actor, c0, c1]) {
                 soft_update(&mut net.target, &net.params, cfg.tau, threads);
+            }
+            if cfg.policy_average > 0.0 {
+                for net in latent.iter_mut().chain([actor]) {
+                    soft_update(&mut net.average, &net.params, cfg.policy_average, threads);
+                }
             }
         }
         stats
+    }
+
+    fn swap_deployed(&mut self) {
+        if let Some(l) = &mut self.latent {
+            l.swap_average();
+        }
+        self.actor.swap_average();
     }
 }

@@ -471,7 +471,7 @@ impl Itd3 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rl::agent::Agent;
+    use crate::rl::agent::{Agent, Policy};
 
     fn small() -> Itd3Config {
         Itd3Config {
@@ -500,7 +500,6 @@ mod tests {
     /// the columns, and the action does not depend on them.
     #[test]
     fn privileged_columns_reach_only_the_critics() {
-        use crate::rl::agent::Policy;
         let update = |tail: f32| {
             let mut agent = Itd3::with_privileged(5, 3, 2, small(), 3, 1);
             assert_eq!(agent.nets.critic.l0.inp, 5 + 3 + 2);
@@ -590,6 +589,76 @@ mod tests {
         let mut agent = Itd3::new(5, 2, small(), 3, 1);
         agent.update(&batch(0));
         assert_ne!(agent.encoder_predictor(), ep0);
+    }
+
+    /// The policy average follows the deployed networks (the latent networks and the actor)
+    /// at its rate after every actor update, never feeds back into learning, and is what the
+    /// agent acts with while swapped in; a checkpoint carries it, and one without it is refused.
+    #[test]
+    fn a_policy_average_follows_the_deployed_networks_and_never_feeds_back() {
+        let rate = 0.25;
+        let averaged = Itd3Config {
+            td3: Td3Config {
+                policy_average: rate,
+                ..small().td3
+            },
+            ..small()
+        };
+        let (mut plain, mut avg) = (
+            Itd3::new(5, 2, small(), 3, 1),
+            Itd3::new(5, 2, averaged, 3, 1),
+        );
+        assert!(
+            plain.actor.average.is_empty() && plain.latent.as_ref().unwrap().average.is_empty()
+        );
+        let mut want_actor = avg.actor.params.clone();
+        let mut want_latent = avg.encoder_predictor().to_vec();
+        for k in 0..6 {
+            plain.update(&batch(k));
+            let stats = avg.update(&batch(k));
+            if stats.actor_loss.is_some() {
+                for (w, &p) in want_actor.iter_mut().zip(&avg.actor.params) {
+                    *w += rate * (p - *w);
+                }
+                for (w, &p) in want_latent.iter_mut().zip(avg.encoder_predictor()) {
+                    *w += rate * (p - *w);
+                }
+            }
+        }
+        assert_eq!(
+            avg.actor.params, plain.actor.params,
+            "no feedback into learning"
+        );
+        assert_eq!(avg.critics[1].params, plain.critics[1].params);
+        assert_eq!(avg.encoder_predictor(), plain.encoder_predictor());
+        assert_eq!(avg.actor.average, want_actor);
+        assert_eq!(avg.latent.as_ref().unwrap().average, want_latent);
+        assert_ne!(want_actor, avg.actor.params);
+
+        // swapped in, the agent acts as one whose parameters are the average
+        let obs = [0.3, -0.2, 0.9, 0.1, -0.5];
+        let mut by_hand = Itd3::new(5, 2, small(), 3, 1);
+        by_hand.actor.params = want_actor.clone();
+        by_hand.latent.as_mut().unwrap().params = want_latent.clone();
+        let (mut a, mut b, mut online) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+        by_hand.act(&obs, &mut b);
+        plain.act(&obs, &mut online);
+        avg.swap_deployed();
+        avg.act(&obs, &mut a);
+        assert_eq!(a, b);
+        assert_ne!(a, online);
+        avg.swap_deployed();
+        avg.act(&obs, &mut a);
+        assert_eq!(a, online, "a second swap restores the online parameters");
+        plain.swap_deployed();
+        plain.act(&obs, &mut b);
+        assert_eq!(b, online, "without an average, nothing to swap");
+
+        let mut resumed = Itd3::new(5, 2, averaged, 3, 1);
+        resumed.restore(avg.snapshot()).unwrap();
+        assert_eq!(resumed.actor.average, want_actor);
+        let e = resumed.restore(plain.snapshot()).unwrap_err();
+        assert!(e.contains("policy_average"), "{e}");
     }
 
     #[test]

@@ -48,6 +48,12 @@ pub struct Td3Config {
     /// observation (an asymmetric actor-critic; docs/design.md §3). Off: the paper's critics.
     #[serde(default)]
     pub privileged_critic: bool,
+    /// Rate of the policy average (ours; docs/design.md §3): every actor update, an average of
+    /// the deployed networks' parameters moves towards them by this fraction, and validation
+    /// and the exported policy use the average, exploration and learning the online
+    /// parameters. 0, the default: no average, the paper's deployed actor.
+    #[serde(default)]
+    pub policy_average: f32,
 }
 
 impl Default for Td3Config {
@@ -65,6 +71,7 @@ impl Default for Td3Config {
             saturation_penalty: 0.0,
             value_clip_every: 0,
             privileged_critic: false,
+            policy_average: 0.0,
         }
     }
 }

@@ -385,15 +385,19 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
             .row(step, self.wall_seconds(), episodes, report)
     }
 
-    /// Deterministic evaluation of the current policy on the first `episodes` of `set`.
+    /// Deterministic evaluation of the current deployed policy ([`Agent::swap_deployed`]) on
+    /// the first `episodes` of `set`.
     pub fn evaluate(&mut self, episodes: usize, set: EpisodeSet) -> EvalReport {
-        evaluate(
+        self.agent.swap_deployed();
+        let report = evaluate(
             &mut self.agent,
             &mut self.eval_env,
             episodes,
             set,
             |_, _, _| {},
-        )
+        );
+        self.agent.swap_deployed();
+        report
     }
 }
 
@@ -418,6 +422,46 @@ mod tests {
         };
         let agent = Td3::new(3, 1, td3, cfg.seed, 1);
         Trainer::new(cfg, agent, Pendulum::default(), None, LoopState::default())
+    }
+
+    /// Validation runs the deployed policy: with a policy average, an agent holding the
+    /// average as its parameters scores the same, the online policy does not, and the online
+    /// parameters are back after it.
+    #[test]
+    fn validation_runs_the_policy_average() {
+        let cfg = TrainConfig {
+            total_steps: 700,
+            warmup_steps: 300,
+            eval_every: 1_000,
+            ..TrainConfig::default()
+        };
+        let td3 = Td3Config {
+            hidden: 32,
+            batch_size: 32,
+            policy_average: 0.05,
+            ..Td3Config::default()
+        };
+        let mut t = Trainer::new(
+            cfg,
+            Td3::new(3, 1, td3, cfg.seed, 1),
+            Pendulum::default(),
+            None,
+            LoopState::default(),
+        );
+        while !t.finished() {
+            t.step();
+        }
+        let online = t.agent.actor.params.clone();
+        let validated = t.evaluate(3, EpisodeSet::Test(7));
+        assert_eq!(t.agent.actor.params, online);
+        let mut by_hand = Td3::new(3, 1, td3, cfg.seed, 1);
+        by_hand.actor.params = t.agent.actor.average.clone();
+        let mut env = Pendulum::default();
+        let averaged = evaluate(&mut by_hand, &mut env, 3, EpisodeSet::Test(7), |_, _, _| {});
+        by_hand.actor.params = online;
+        let raw = evaluate(&mut by_hand, &mut env, 3, EpisodeSet::Test(7), |_, _, _| {});
+        assert_eq!(validated.mean_return, averaged.mean_return);
+        assert_ne!(validated.mean_return, raw.mean_return);
     }
 
     #[test]

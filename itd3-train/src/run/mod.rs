@@ -219,6 +219,12 @@ impl RunConfig {
                 0.0,
                 true,
             ),
+            (
+                "agent.td3.policy_average",
+                self.agent.td3.policy_average,
+                0.0,
+                true,
+            ),
             ("agent.encoder_lr", self.agent.encoder_lr, 0.0, false),
             ("agent.beta", self.agent.beta, 0.0, true),
             ("agent.lambda", self.agent.lambda, 0.0, true),
@@ -247,11 +253,13 @@ impl RunConfig {
                 format!("must be at most 1, got {}", self.agent.intrinsic_max_decay),
             );
         }
-        if self.agent.td3.tau > 1.0 {
-            return bad(
-                "agent.td3.tau",
-                format!("must be at most 1, got {}", self.agent.td3.tau),
-            );
+        for (field, v) in [
+            ("agent.td3.tau", self.agent.td3.tau),
+            ("agent.td3.policy_average", self.agent.td3.policy_average),
+        ] {
+            if v > 1.0 {
+                return bad(field, format!("must be at most 1, got {v}"));
+            }
         }
         let max_width = itd3_core::spec::MAX_WIDTH;
         let counts = [
@@ -497,6 +505,13 @@ impl Agent for AnyAgent {
         match self {
             AnyAgent::Td3(a) => a.gamma(),
             AnyAgent::Itd3(a) => a.gamma(),
+        }
+    }
+
+    fn swap_deployed(&mut self) {
+        match self {
+            AnyAgent::Td3(a) => a.swap_deployed(),
+            AnyAgent::Itd3(a) => a.swap_deployed(),
         }
     }
 }
@@ -978,6 +993,14 @@ mod tests {
             (
                 "agent.td3.saturation_penalty",
                 Box::new(|c| c.agent.td3.saturation_penalty = -1.0),
+            ),
+            (
+                "agent.td3.policy_average",
+                Box::new(|c| c.agent.td3.policy_average = -0.1),
+            ),
+            (
+                "agent.td3.policy_average",
+                Box::new(|c| c.agent.td3.policy_average = 1.5),
             ),
             ("agent.latent", Box::new(|c| c.agent.latent = 5000)),
             (
