@@ -197,6 +197,10 @@ struct TrainArgs {
     /// paper).
     #[arg(long, default_value_t = DEFAULT_GENERATED_SHARE)]
     generated_share: f32,
+    /// Share of training and validation episodes whose goal is drawn the way round: its free
+    /// path at least 1.3 times the straight line (a curriculum, ours; 0: goals as they fall).
+    #[arg(long, default_value_t = 0.0)]
+    detour_share: f32,
     /// How the progress reward measures the goal distance during training: `geodesic` (the
     /// shortest free path, ours) or `straight` (the straight line, the paper's reading).
     #[arg(long, value_enum, default_value_t = DEFAULT_PROGRESS_METRIC)]
@@ -350,6 +354,10 @@ struct CompareArgs {
     /// Share of training episodes in procedural rooms (0: the world's own room only).
     #[arg(long, default_value_t = DEFAULT_GENERATED_SHARE)]
     generated_share: f32,
+    /// Share of training and validation episodes whose goal is drawn the way round: its free
+    /// path at least 1.3 times the straight line (a curriculum, ours; 0: goals as they fall).
+    #[arg(long, default_value_t = 0.0)]
+    detour_share: f32,
     /// How the progress reward measures the goal distance during training: `geodesic` (the
     /// shortest free path, ours) or `straight` (the straight line, the paper's reading).
     #[arg(long, value_enum, default_value_t = DEFAULT_PROGRESS_METRIC)]
@@ -533,10 +541,12 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     if args.memory {
         cfg.world.sensor.memory = Some(MemoryConfig::TRACES);
     }
-    cfg.train_generator = (args.generated_share != 0.0).then_some(GeneratorConfig {
-        share: args.generated_share,
-        ..GeneratorConfig::default()
-    });
+    cfg.train_generator =
+        (args.generated_share != 0.0 || args.detour_share != 0.0).then_some(GeneratorConfig {
+            share: args.generated_share,
+            detour_share: args.detour_share,
+            ..GeneratorConfig::default()
+        });
     Ok(cfg)
 }
 
@@ -1085,6 +1095,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         final_episodes: args.final_episodes,
         eval_episodes: args.eval_episodes,
         generated_share: args.generated_share,
+        detour_share: args.detour_share,
         progress_metric: args.progress_metric,
         value_clip_every: args.value_clip_every,
         exploration_noise: args.exploration_noise,
@@ -1570,6 +1581,7 @@ mod tests {
         };
         assert_eq!(c.steps, t.steps);
         assert_eq!(c.generated_share, t.generated_share);
+        assert_eq!(c.detour_share, t.detour_share);
         assert_eq!(c.progress_metric, t.progress_metric);
         assert_eq!(c.value_clip_every, t.value_clip_every);
         assert_eq!(c.exploration_noise, t.exploration_noise);

@@ -32,6 +32,15 @@ pub struct GeneratorConfig {
     /// corridor, each a dead end with one doorway. Off by default, so the generated test set
     /// (`--world generated`) stays the rooms it has always been.
     pub dead_end_offices: bool,
+    /// Probability that an episode's goal is drawn where the free path to it is at least
+    /// [`Self::min_detour`] times the straight line (ours, a curriculum towards the rooms where
+    /// the way round matters; docs/design.md §1), in the file's own room and in generated ones.
+    /// Where no such goal turns up, the episode keeps an ordinary one. 0, the default: goals as
+    /// they fall.
+    pub detour_share: f32,
+    /// The least ratio of free path to straight line of a detour episode (see
+    /// [`Self::detour_share`]).
+    pub min_detour: f32,
 }
 
 impl Default for GeneratorConfig {
@@ -44,6 +53,8 @@ impl Default for GeneratorConfig {
             radius: [0.05, 0.4],
             furniture: 3,
             dead_end_offices: false,
+            detour_share: 0.0,
+            min_detour: 1.3,
         }
     }
 }
@@ -113,6 +124,18 @@ impl GeneratorConfig {
             return Err(invalid(
                 "share",
                 format!("must be in [0, 1], got {}", self.share),
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.detour_share) {
+            return Err(invalid(
+                "detour_share",
+                format!("must be in [0, 1], got {}", self.detour_share),
+            ));
+        }
+        if !(1.0..=10.0).contains(&self.min_detour) {
+            return Err(invalid(
+                "min_detour",
+                format!("must be in [1, 10], got {}", self.min_detour),
             ));
         }
         range("size", self.size, 4.0, 40.0)?;

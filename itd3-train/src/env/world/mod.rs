@@ -457,9 +457,30 @@ impl NavWorld {
         let start = self.draw_free(&start_region, body + start_gap, |_| true)?;
         let cells = self.free_cells();
         let grid = ReachGrid::from_cells(&cells, start);
-        let goal = self.draw_free(&goal_region, body + goal_gap, |p| {
-            (p - start).norm() >= min_goal && grid.reaches(p)
-        })?;
+        // the curriculum's coin is drawn only when it is on, so that without it every episode
+        // is the one it always was
+        let detour = match self.config.generator {
+            Some(g) if !relaxed && g.detour_share > 0.0 => {
+                (self.rng.random::<f32>() < g.detour_share).then_some(g.min_detour)
+            }
+            _ => None,
+        };
+        let around = detour.and_then(|ratio| {
+            let field = DistanceField::new(&cells, start);
+            self.draw_free(&goal_region, body + goal_gap, |p| {
+                let straight = (p - start).norm();
+                straight >= min_goal
+                    && field
+                        .distance(p)
+                        .is_some_and(|free| free >= ratio * straight)
+            })
+        });
+        let goal = match around {
+            Some(goal) => goal,
+            None => self.draw_free(&goal_region, body + goal_gap, |p| {
+                (p - start).norm() >= min_goal && grid.reaches(p)
+            })?,
+        };
         let heading = self.rng.random_range(-PI..PI);
         self.pose = Pose2::new(start.x, start.y, heading);
         self.goal = goal;

@@ -593,6 +593,82 @@ fn a_share_of_generated_rooms_mixes_with_the_files_own() {
     );
 }
 
+/// The detour curriculum: with `detour_share = 1` nearly every episode's free path is at least
+/// `min_detour` times its straight line, in the file's room and in generated ones; at 0 every
+/// episode is the one the world without the field draws, and few are detours.
+#[test]
+fn a_detour_share_draws_goals_the_way_round() {
+    let world = |share: f32, detour_share: f32| {
+        NavWorld::new(WorldConfig {
+            generator: Some(GeneratorConfig {
+                share,
+                detour_share,
+                ..GeneratorConfig::default()
+            }),
+            ..WorldConfig::default()
+        })
+        .unwrap()
+    };
+    let detours = |w: &mut NavWorld| {
+        let mut obs = buf(w);
+        (0..100u64)
+            .filter(|&seed| {
+                w.reset(seed, &mut obs);
+                let straight = (w.goal() - w.pose().position).norm();
+                w.free_path_distance()
+                    .is_some_and(|free| free >= 1.25 * straight)
+            })
+            .count()
+    };
+    for share in [0.0, 1.0] {
+        let (plain, curriculum) = (
+            detours(&mut world(share, 0.0)),
+            detours(&mut world(share, 1.0)),
+        );
+        assert!(plain < 40, "share {share}: {plain} detours in 100 without");
+        assert!(
+            curriculum >= 75,
+            "share {share}: {curriculum} detours in 100 with"
+        );
+    }
+    // off, the episodes are the world's own, bit for bit
+    let (mut a, mut b) = (
+        world(0.5, 0.0),
+        NavWorld::new(WorldConfig {
+            generator: Some(GeneratorConfig {
+                share: 0.5,
+                ..GeneratorConfig::default()
+            }),
+            ..WorldConfig::default()
+        })
+        .unwrap(),
+    );
+    let (mut oa, mut ob) = (buf(&a), buf(&b));
+    for seed in 0..20 {
+        a.reset(seed, &mut oa);
+        b.reset(seed, &mut ob);
+        assert_eq!((a.pose(), a.goal(), &oa), (b.pose(), b.goal(), &ob));
+    }
+    let bad = GeneratorConfig {
+        detour_share: 1.5,
+        ..GeneratorConfig::default()
+    };
+    assert!(bad
+        .validate()
+        .unwrap_err()
+        .to_string()
+        .contains("detour_share"));
+    let bad = GeneratorConfig {
+        min_detour: 0.5,
+        ..GeneratorConfig::default()
+    };
+    assert!(bad
+        .validate()
+        .unwrap_err()
+        .to_string()
+        .contains("min_detour"));
+}
+
 /// With a goal behind a wall, the straight-line progress reward pays most for driving at the
 /// wall; the geodesic one pays most for driving toward the doorway.
 #[test]
