@@ -681,10 +681,10 @@ fn run_training(
             }
             BestPolicy::offer(&mut best, &row, &trainer.agent);
             if snapshots {
-                trainer.agent.swap_deployed();
-                let bytes = weight_file(&trainer.agent, &cfg.world.obs_spec(), Encoding::F32);
-                trainer.agent.swap_deployed();
-                let bytes = bytes.map_err(|e| RunError::Weights(e.to_string()))?;
+                let bytes = trainer
+                    .agent
+                    .with_deployed(|a| weight_file(a, &cfg.world.obs_spec(), Encoding::F32))
+                    .map_err(|e| RunError::Weights(e.to_string()))?;
                 crate::run::write_atomic(&dir.snapshot(row.step), &bytes)?;
             }
             write_metrics(&dir.metrics(), &trainer.state.metrics)?;

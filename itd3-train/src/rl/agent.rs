@@ -41,4 +41,14 @@ pub trait Agent: Policy {
     /// policy average (`agent.td3.policy_average`; docs/design.md §3); otherwise this does
     /// nothing. Never update while swapped.
     fn swap_deployed(&mut self) {}
+    /// Runs `f` on the agent with its deployed parameters swapped in, and swaps them back.
+    fn with_deployed<R>(&mut self, f: impl FnOnce(&mut Self) -> R) -> R
+    where
+        Self: Sized,
+    {
+        self.swap_deployed();
+        let out = f(self);
+        self.swap_deployed();
+        out
+    }
 }

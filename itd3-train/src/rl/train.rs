@@ -388,16 +388,9 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
     /// Deterministic evaluation of the current deployed policy ([`Agent::swap_deployed`]) on
     /// the first `episodes` of `set`.
     pub fn evaluate(&mut self, episodes: usize, set: EpisodeSet) -> EvalReport {
-        self.agent.swap_deployed();
-        let report = evaluate(
-            &mut self.agent,
-            &mut self.eval_env,
-            episodes,
-            set,
-            |_, _, _| {},
-        );
-        self.agent.swap_deployed();
-        report
+        let env = &mut self.eval_env;
+        self.agent
+            .with_deployed(|agent| evaluate(agent, env, episodes, set, |_, _, _| {}))
     }
 }
 

@@ -120,23 +120,17 @@ impl GeneratorConfig {
                 ))
             }
         };
-        if !(0.0..=1.0).contains(&self.share) {
-            return Err(invalid(
-                "share",
-                format!("must be in [0, 1], got {}", self.share),
-            ));
-        }
-        if !(0.0..=1.0).contains(&self.detour_share) {
-            return Err(invalid(
-                "detour_share",
-                format!("must be in [0, 1], got {}", self.detour_share),
-            ));
-        }
-        if !(1.0..=10.0).contains(&self.min_detour) {
-            return Err(invalid(
-                "min_detour",
-                format!("must be in [1, 10], got {}", self.min_detour),
-            ));
+        for (field, v, min, max) in [
+            ("share", self.share, 0.0, 1.0),
+            ("detour_share", self.detour_share, 0.0, 1.0),
+            ("min_detour", self.min_detour, 1.0, 10.0),
+        ] {
+            if !(min..=max).contains(&v) {
+                return Err(invalid(
+                    field,
+                    format!("must be in [{min}, {max}], got {v}"),
+                ));
+            }
         }
         range("size", self.size, 4.0, 40.0)?;
         range("doorway", self.doorway, 0.5, 5.0)?;

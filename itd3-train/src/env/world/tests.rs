@@ -631,23 +631,20 @@ fn a_detour_share_draws_goals_the_way_round() {
             "share {share}: {curriculum} detours in 100 with"
         );
     }
-    // off, the episodes are the world's own, bit for bit
-    let (mut a, mut b) = (
-        world(0.5, 0.0),
-        NavWorld::new(WorldConfig {
-            generator: Some(GeneratorConfig {
-                share: 0.5,
-                ..GeneratorConfig::default()
-            }),
-            ..WorldConfig::default()
-        })
-        .unwrap(),
-    );
-    let (mut oa, mut ob) = (buf(&a), buf(&b));
-    for seed in 0..20 {
-        a.reset(seed, &mut oa);
-        b.reset(seed, &mut ob);
-        assert_eq!((a.pose(), a.goal(), &oa), (b.pose(), b.goal(), &ob));
+    // off, the episodes are those drawn before the curriculum existed, bit for bit: start
+    // and goal of the first seeds, as 723222c's code (without the field) drew them
+    let before: [[u32; 4]; 4] = [
+        [1087736407, 1072890394, 1088398580, 1090539483],
+        [1074626946, 1073237011, 1086417050, 1083066771],
+        [1083574788, 1065759504, 1088476472, 1093248053],
+        [1092026728, 1076867810, 1057497408, 1090319538],
+    ];
+    let mut off = world(0.5, 0.0);
+    let mut obs = buf(&off);
+    for (seed, want) in (0u64..).zip(before) {
+        off.reset(seed, &mut obs);
+        let (p, g) = (off.pose().position, off.goal());
+        assert_eq!([p.x, p.y, g.x, g.y].map(f32::to_bits), want, "seed {seed}");
     }
     let bad = GeneratorConfig {
         detour_share: 1.5,
