@@ -32,7 +32,7 @@
 
 use faer::Par;
 use rand::rngs::StdRng;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
@@ -40,7 +40,7 @@ use crate::nn::adam::{soft_update, Adam};
 use crate::rl::agent::{Agent, Policy, UpdateStats};
 use crate::rl::replay::{split_rows, Batch};
 use crate::rl::seeds::Stream;
-use crate::rl::td3::Td3Config;
+use crate::rl::td3::{Td3Config, SEARCH_SIGMA};
 
 /// Floor of the intrinsic reward's normaliser `M₀` and of its denominator.
 pub const INTRINSIC_EPS: f32 = 1e-8;
@@ -259,8 +259,21 @@ pub trait Networks: Sync {
     fn latent_gradient(&self, latent: &[f32], rows: &Batch, t: &mut Self::Tapes, g: &mut [f32]);
     /// Step 7: `Q₁(s, π(s))` into `q`, kept on the tape.
     fn policy_value(&self, online: &Weights<'_>, obs: &[f32], t: &mut Self::Tapes, q: &mut [f32]);
-    /// Step 7: adds the actor's gradient for `dq = ∂L/∂Q₁` plus the saturation penalty
-    /// `c Σ u²` on its pre-tanh outputs into `g`; no other network gets a gradient.
+    /// Step 7: the policy's action `π(s)` of the latest [`Networks::policy_value`]: `(b, m)`.
+    fn policy_action<'t>(&self, t: &'t Self::Tapes) -> &'t [f32];
+    /// Step 7 with an action search: `Q₁(s, a)` at other actions `a: (b, m)` into `q`, on
+    /// buffers that leave the tape of [`Networks::policy_value`] as it was.
+    fn probe_value(
+        &self,
+        online: &Weights<'_>,
+        obs: &[f32],
+        action: &[f32],
+        t: &mut Self::Tapes,
+        q: &mut [f32],
+    );
+    /// Step 7: adds the actor's gradient for `dq = ∂L/∂Q₁`, plus `pull = ∂L/∂π(s)` of any
+    /// other actor loss, plus the saturation penalty `c Σ u²` on its pre-tanh outputs into
+    /// `g`; no other network gets a gradient.
     #[allow(clippy::too_many_arguments)]
     fn policy_gradient(
         &self,
@@ -268,6 +281,7 @@ pub trait Networks: Sync {
         obs: &[f32],
         t: &mut Self::Tapes,
         dq: &[f32],
+        pull: Option<&[f32]>,
         c: f32,
         g: &mut [f32],
     );
@@ -292,6 +306,16 @@ struct Shard<T> {
     critic_grads: [Vec<f32>; 2],
     actor_grad: Vec<f32>,
     latent_grad: Vec<f32>,
+    /// The action search's draws for these rows `(k, b, m)`, a candidate, `Q₁` of it, the
+    /// best candidate and its `Q₁`, and the pull `∂L/∂π(s)` towards it: empty without one.
+    search_noise: Vec<f32>,
+    candidate: Vec<f32>,
+    candidate_q: Vec<f32>,
+    best: Vec<f32>,
+    best_q: Vec<f32>,
+    pull: Vec<f32>,
+    /// Rows whose best candidate beat `π(s)`.
+    improved: usize,
     /// Sums over the rows: squared errors of each critic, Q₁, y, bonus, Q₁(s, π(s)); max Q₁.
     sq_err: [f32; 2],
     q_sum: f32,
@@ -302,9 +326,16 @@ struct Shard<T> {
 }
 
 impl<T> Shard<T> {
-    fn new(tapes: T, rows: usize, n: usize, m: usize, lens: [usize; 3]) -> Self {
+    fn new(tapes: T, rows: usize, n: usize, m: usize, lens: [usize; 3], search: usize) -> Self {
         let [latent, actor, critic] = lens;
         let col = || vec![0.0; rows];
+        let searched = |len: usize| {
+            if search > 0 {
+                vec![0.0; len]
+            } else {
+                Vec::new()
+            }
+        };
         Self {
             batch: Batch::new(rows, n, m),
             tapes,
@@ -318,6 +349,13 @@ impl<T> Shard<T> {
             critic_grads: [vec![0.0; critic], vec![0.0; critic]],
             actor_grad: vec![0.0; actor],
             latent_grad: vec![0.0; latent],
+            search_noise: searched(search * rows * m),
+            candidate: searched(rows * m),
+            candidate_q: searched(rows),
+            best: searched(rows * m),
+            best_q: searched(rows),
+            pull: searched(rows * m),
+            improved: 0,
             sq_err: [0.0; 2],
             q_sum: 0.0,
             y_sum: 0.0,
@@ -326,6 +364,46 @@ impl<T> Shard<T> {
             actor_q_sum: 0.0,
         }
     }
+}
+
+/// The action search of one shard (step 7): each row's best of `search` candidates by `Q₁`
+/// into `best` and `best_q` (`best_q` stays −∞ for a row no candidate is finite for).
+fn action_search<N: Networks>(
+    nets: &N,
+    on: &Weights<'_>,
+    s: &mut Shard<N::Tapes>,
+    search: usize,
+    m: usize,
+) {
+    let rows = s.batch.rows;
+    s.best_q.fill(f32::NEG_INFINITY);
+    for k in 0..search {
+        let draw = &s.search_noise[k * rows * m..(k + 1) * rows * m];
+        let pi = nets.policy_action(&s.tapes);
+        for ((c, &d), &p) in s.candidate.iter_mut().zip(draw).zip(pi) {
+            *c = if k < search / 2 {
+                (p + d).clamp(-1.0, 1.0)
+            } else {
+                d
+            };
+        }
+        nets.probe_value(
+            on,
+            &s.batch.obs,
+            &s.candidate,
+            &mut s.tapes,
+            &mut s.candidate_q,
+        );
+        for i in 0..rows {
+            if s.candidate_q[i] > s.best_q[i] {
+                s.best_q[i] = s.candidate_q[i];
+                for j in 0..m {
+                    s.best[j * rows + i] = s.candidate[j * rows + i];
+                }
+            }
+        }
+    }
+    s.improved = (0..rows).filter(|&i| s.best_q[i] > s.q[i]).count();
 }
 
 /// Runs `f` on every shard, in parallel when there is more than one.
@@ -407,7 +485,7 @@ impl<N: Networks> ActorCritic<N> {
         ];
         let shards = split_rows(cfg.batch_size, threads.max(1))
             .into_iter()
-            .map(|(_, rows)| Shard::new(nets.tapes(rows), rows, n, m, lens))
+            .map(|(_, rows)| Shard::new(nets.tapes(rows), rows, n, m, lens, cfg.action_search))
             .collect();
         // a validated configuration has a finite σ ≥ 0; anything else gets no noise
         let no_noise = Normal::new(0.0, 0.0).expect("σ = 0 is a valid normal");
@@ -490,6 +568,41 @@ impl<N: Networks> ActorCritic<N> {
         Ok(())
     }
 
+    /// Draws the action search's candidates of this update (`(k, B, m)`: offsets around
+    /// `π(s)` for the first half of `k`, uniform actions for the rest) in one stream, and
+    /// hands each shard its rows.
+    fn draw_search(&mut self) {
+        let k_all = self.cfg.action_search;
+        let (full, m) = (self.cfg.batch_size, self.nets.act_dim());
+        let mut rng = StdRng::seed_from_u64(crate::rl::seeds::stream(
+            self.seed,
+            Stream::ActionSearch,
+            self.updates,
+        ));
+        let around = Normal::new(0.0, SEARCH_SIGMA).expect("a positive constant σ");
+        let draws: Vec<f32> = (0..k_all * full * m)
+            .map(|i| {
+                if i / (full * m) < k_all / 2 {
+                    around.sample(&mut rng)
+                } else {
+                    rng.random_range(-1.0..=1.0)
+                }
+            })
+            .collect();
+        let mut start = 0;
+        for shard in &mut self.shards {
+            let rows = shard.batch.rows;
+            for k in 0..k_all {
+                for j in 0..m {
+                    let from = k * full * m + j * full + start;
+                    let to = k * rows * m + j * rows;
+                    shard.search_noise[to..to + rows].copy_from_slice(&draws[from..from + rows]);
+                }
+            }
+            start += rows;
+        }
+    }
+
     /// Draws the target-policy noise of this update for the whole batch, in one stream so
     /// that it does not depend on the number of shards, and hands each shard its rows.
     fn draw_target_noise(&mut self) {
@@ -555,6 +668,11 @@ impl<N: Networks> Agent for ActorCritic<N> {
         let full = batch.rows;
         debug_assert_eq!(full, cfg.batch_size);
         self.draw_target_noise();
+        // the actor updates at the end of this update when the count it reaches is a
+        // multiple of the delay; its action search is drawn before the networks are borrowed
+        if cfg.action_search > 0 && (self.updates + 1).is_multiple_of(cfg.policy_delay as u64) {
+            self.draw_search();
+        }
         let mut start = 0;
         for shard in &mut self.shards {
             batch.copy_rows_into(start, &mut shard.batch);
@@ -707,14 +825,52 @@ impl<N: Networks> Agent for ActorCritic<N> {
         if delayed {
             // c · mean over the full batch and the action dimensions
             let c = cfg.saturation_penalty / (full * nets.act_dim()) as f32;
+            let search = cfg.action_search;
             let on = weights(latent, actor, critics, false);
+            let m = nets.act_dim();
             for_each_shard(shards, |s| {
                 nets.policy_value(&on, &s.batch.obs, &mut s.tapes, &mut s.q);
                 s.actor_q_sum = s.q.iter().sum();
+                if search > 0 {
+                    action_search(nets, &on, s, search, m);
+                }
+            });
+            // the pull `w · mean|Q₁| · mean ‖π(s) − a*‖²` over the rows a candidate beat
+            let pull = (search > 0).then(|| {
+                let mean_abs_q = shards
+                    .iter()
+                    .flat_map(|s| &s.q)
+                    .map(|q| q.abs())
+                    .sum::<f32>()
+                    / full as f32;
+                2.0 * cfg.search_weight * mean_abs_q / full as f32
+            });
+            for_each_shard(shards, |s| {
                 // ∂(−mean Q)/∂Q = −1/B; the critic's parameters get no gradient here.
                 s.dq.fill(-1.0 / full as f32);
+                let pull = pull.map(|scale| {
+                    let pi = nets.policy_action(&s.tapes);
+                    let rows = s.batch.rows;
+                    for (idx, p) in s.pull.iter_mut().enumerate() {
+                        let i = idx % rows;
+                        *p = if s.best_q[i] > s.q[i] {
+                            scale * (pi[idx] - s.best[idx])
+                        } else {
+                            0.0
+                        };
+                    }
+                    &s.pull[..]
+                });
                 s.actor_grad.fill(0.0);
-                nets.policy_gradient(&on, &s.batch.obs, &mut s.tapes, &s.dq, c, &mut s.actor_grad);
+                nets.policy_gradient(
+                    &on,
+                    &s.batch.obs,
+                    &mut s.tapes,
+                    &s.dq,
+                    pull,
+                    c,
+                    &mut s.actor_grad,
+                );
             });
             actor.adam.step_summed(
                 &mut actor.params,
@@ -751,5 +907,114 @@ impl<N: Networks> Agent for ActorCritic<N> {
             l.swap_average();
         }
         self.actor.swap_average();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nn::MlpTape;
+    use crate::rl::td3::Td3;
+
+    fn filled(rows: usize, n: usize, m: usize, seed: u64) -> Batch {
+        let mut rng = StdRng::seed_from_u64(seed);
+        let mut b = Batch::new(rows, n, m);
+        for v in [&mut b.obs, &mut b.act, &mut b.rew, &mut b.next_obs] {
+            v.iter_mut().for_each(|x| *x = rng.random_range(-1.0..1.0));
+        }
+        b
+    }
+
+    /// Step 7 up to the actor's gradient (`dq = −0.1` everywhere, no penalty), with the action
+    /// search first when `search`: the shard's rows, `π(s)`, `Q₁(s, π(s))` and the gradient.
+    fn actor_step(agent: &mut Td3, batch: &Batch, search: bool) -> (Vec<f32>, Vec<f32>) {
+        batch.copy_rows_into(0, &mut agent.shards[0].batch);
+        if search {
+            agent.draw_search();
+        }
+        let k_all = agent.cfg.action_search;
+        let ActorCritic {
+            nets,
+            latent,
+            actor,
+            critics,
+            shards,
+            ..
+        } = agent;
+        let on = weights(latent, actor, critics, false);
+        let s = &mut shards[0];
+        nets.policy_value(&on, &s.batch.obs, &mut s.tapes, &mut s.q);
+        let pi = nets.policy_action(&s.tapes).to_vec();
+        if search {
+            action_search(&*nets, &on, s, k_all, 2);
+        }
+        s.dq.fill(-0.1);
+        s.actor_grad.fill(0.0);
+        nets.policy_gradient(
+            &on,
+            &s.batch.obs,
+            &mut s.tapes,
+            &s.dq,
+            None,
+            0.0,
+            &mut s.actor_grad,
+        );
+        (pi, s.actor_grad.clone())
+    }
+
+    /// The search finds each row's best candidate by `Q₁` (recomputed here one candidate at a
+    /// time), counts the rows it beats `π(s)` in, and leaves the policy's tape as it was: the
+    /// actor's gradient after a search is the one without, bit for bit.
+    #[test]
+    fn the_action_search_finds_each_rows_best_candidate_and_leaves_the_policy_tape_alone() {
+        let (n, m, rows, k_all) = (5, 2, 10, 8);
+        let cfg = Td3Config {
+            hidden: 16,
+            batch_size: rows,
+            action_search: k_all,
+            ..Td3Config::default()
+        };
+        let batch = filled(rows, n, m, 4);
+        let mut plain = Td3::new(n, m, cfg, 3, 1);
+        let (pi_plain, grad_plain) = actor_step(&mut plain, &batch, false);
+        let mut agent = Td3::new(n, m, cfg, 3, 1);
+        let (pi, grad) = actor_step(&mut agent, &batch, true);
+        assert_eq!(pi, pi_plain);
+        assert_eq!(grad, grad_plain, "the search disturbed the policy's tape");
+
+        let s = &agent.shards[0];
+        let critic = agent.critic_net().clone();
+        let mut tape = MlpTape::new(&critic, rows);
+        let mut best_q = vec![f32::NEG_INFINITY; rows];
+        let mut best = vec![0.0; rows * m];
+        for k in 0..k_all {
+            let draw = &s.search_noise[k * rows * m..(k + 1) * rows * m];
+            let cand: Vec<f32> = if k < k_all / 2 {
+                pi.iter()
+                    .zip(draw)
+                    .map(|(p, d)| (p + d).clamp(-1.0, 1.0))
+                    .collect()
+            } else {
+                draw.to_vec()
+            };
+            assert!(cand.iter().all(|a| (-1.0..=1.0).contains(a)));
+            let sa: Vec<f32> = batch.obs.iter().chain(&cand).copied().collect();
+            critic.forward(&agent.critics[0].params, &sa, &mut tape, Par::Seq);
+            for i in 0..rows {
+                if tape.output()[i] > best_q[i] {
+                    best_q[i] = tape.output()[i];
+                    best[i] = cand[i];
+                    best[rows + i] = cand[rows + i];
+                }
+            }
+        }
+        assert_eq!(s.best_q, best_q);
+        assert_eq!(s.best, best);
+        let improved = (0..rows).filter(|&i| best_q[i] > s.q[i]).count();
+        assert_eq!(s.improved, improved);
+        assert!(
+            improved > 0,
+            "an untrained critic prefers some candidate to π(s)"
+        );
     }
 }

@@ -346,12 +346,44 @@ impl Networks for LatentNets {
         q.copy_from_slice(&tape.q);
     }
 
+    fn policy_action<'t>(&self, t: &'t LatentTapes) -> &'t [f32] {
+        &t.actor_pi.out
+    }
+
+    fn probe_value(
+        &self,
+        w: &Weights<'_>,
+        obs: &[f32],
+        action: &[f32],
+        t: &mut LatentTapes,
+        q: &mut [f32],
+    ) {
+        // the target-side predictor tape and the second critic's are free after step 6
+        let zs = &t.enc_s.z;
+        self.ep
+            .predictor
+            .forward(w.latent, zs, action, &mut t.pred_target, Par::Seq);
+        let tape = &mut t.critics[1];
+        self.critic.forward(
+            w.critics[0],
+            obs,
+            action,
+            zs,
+            &t.pred_target.out,
+            tape,
+            Par::Seq,
+        );
+        q.copy_from_slice(&tape.q);
+    }
+
+    #[allow(clippy::too_many_arguments)]
     fn policy_gradient(
         &self,
         w: &Weights<'_>,
         obs: &[f32],
         t: &mut LatentTapes,
         dq: &[f32],
+        pull: Option<&[f32]>,
         c: f32,
         g: &mut [f32],
     ) {
@@ -374,6 +406,11 @@ impl Networks for LatentNets {
             let via_p = &t.pred_pi.dinput[(d + j) * b..(d + j + 1) * b];
             for ((o, &x), &y) in da.iter_mut().zip(via_sa).zip(via_p) {
                 *o = x + y;
+            }
+        }
+        if let Some(pull) = pull {
+            for (d, &p) in t.da.iter_mut().zip(pull) {
+                *d += p;
             }
         }
         self.actor
@@ -493,6 +530,31 @@ mod tests {
                 .for_each(|x| *x = rand::Rng::random_range(&mut rng, -1.0..1.0));
         }
         b
+    }
+
+    /// ITD3's action search reads the latent networks on spare tapes: with weight 0 an
+    /// update is the one without a search, bit for bit; with weight 1 the actor moves
+    /// differently.
+    #[test]
+    fn an_action_search_of_weight_zero_is_plain_itd3() {
+        let run = |action_search, search_weight| {
+            let mut cfg = small();
+            cfg.td3.action_search = action_search;
+            cfg.td3.search_weight = search_weight;
+            let mut agent = Itd3::new(5, 2, cfg, 6, 1);
+            for k in 0..6 {
+                agent.update(&batch(k));
+            }
+            let latent = agent.latent.as_ref().map(|l| l.params.clone());
+            (
+                agent.actor.params.clone(),
+                agent.critics[0].params.clone(),
+                latent,
+            )
+        };
+        let plain = run(0, 1.0);
+        assert_eq!(run(8, 0.0), plain);
+        assert_ne!(run(8, 1.0).0, plain.0);
     }
 
     /// Privileged columns after the observation widen the critics' `[s, a]` layer only: the

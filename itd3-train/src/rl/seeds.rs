@@ -36,6 +36,8 @@ pub enum Stream {
     TargetNoise,
     /// Training episodes (layout, start, goal, sensor noise), per episode.
     TrainEpisodes,
+    /// The action search's candidate actions, per update.
+    ActionSearch,
 }
 
 impl Stream {
@@ -47,6 +49,7 @@ impl Stream {
             Stream::Replay => 0x5E1E_C7B4_7C40_0B03,
             Stream::TargetNoise => 0x7A56_E7D0_15E0_0D04,
             Stream::TrainEpisodes => 0x7EA1_E915_0DE5_0105,
+            Stream::ActionSearch => 0xAC71_0A5E_A2C4_0106,
         }
     }
 }
@@ -133,6 +136,7 @@ mod tests {
             Stream::Replay,
             Stream::TargetNoise,
             Stream::TrainEpisodes,
+            Stream::ActionSearch,
         ];
         // seeds of the first 10,000 draws of each stream: no value shared between streams
         let mut seen = std::collections::HashMap::new();

@@ -54,6 +54,24 @@ pub struct Td3Config {
     /// parameters. 0, the default: no average, the paper's deployed actor.
     #[serde(default)]
     pub policy_average: f32,
+    /// Candidate actions of the action search (ours; docs/design.md §3): at every actor
+    /// update each row's `π(s)` is compared by `Q₁` with this many others (half drawn around
+    /// it, σ = [`SEARCH_SIGMA`], half uniform over the action box), and the actor is also
+    /// pulled towards the best of them where it beats `π(s)`. 0, the default: the paper's
+    /// actor loss.
+    #[serde(default)]
+    pub action_search: usize,
+    /// Weight `w` of the action search's pull `w · mean|Q₁| · mean ‖π(s) − a*‖²` (scaled by
+    /// the batch's mean |Q₁(s, π(s))| so that it does not depend on the reward's scale).
+    #[serde(default = "default_search_weight")]
+    pub search_weight: f32,
+}
+
+/// Spread of the action search's candidates drawn around `π(s)`.
+pub const SEARCH_SIGMA: f32 = 0.3;
+
+fn default_search_weight() -> f32 {
+    1.0
 }
 
 impl Default for Td3Config {
@@ -72,6 +90,8 @@ impl Default for Td3Config {
             value_clip_every: 0,
             privileged_critic: false,
             policy_average: 0.0,
+            action_search: 0,
+            search_weight: default_search_weight(),
         }
     }
 }
@@ -203,12 +223,33 @@ impl Networks for PlainNets {
         q.copy_from_slice(tape.output());
     }
 
+    fn policy_action<'t>(&self, t: &'t PlainTapes) -> &'t [f32] {
+        t.actor.output()
+    }
+
+    fn probe_value(
+        &self,
+        w: &Weights<'_>,
+        obs: &[f32],
+        action: &[f32],
+        t: &mut PlainTapes,
+        q: &mut [f32],
+    ) {
+        // the second critic's tape and input buffer are free after step 6
+        concat_columns(&mut t.dsa, obs, action);
+        let tape = &mut t.critics[1];
+        self.critic.forward(w.critics[0], &t.dsa, tape, Par::Seq);
+        q.copy_from_slice(tape.output());
+    }
+
+    #[allow(clippy::too_many_arguments)]
     fn policy_gradient(
         &self,
         w: &Weights<'_>,
         obs: &[f32],
         t: &mut PlainTapes,
         dq: &[f32],
+        pull: Option<&[f32]>,
         c: f32,
         g: &mut [f32],
     ) {
@@ -224,7 +265,13 @@ impl Networks for PlainNets {
             Par::Seq,
         );
         // ∂Q/∂a is the action block of ∂Q/∂[s, a]
-        let da = &t.dsa[obs.len()..];
+        let da = &mut t.dsa[obs.len()..];
+        if let Some(pull) = pull {
+            for (d, &p) in da.iter_mut().zip(pull) {
+                *d += p;
+            }
+        }
+        let da = &*da;
         self.actor.backward_with_penalty(
             w.actor,
             Some(g),
@@ -476,6 +523,35 @@ mod tests {
             Td3::new(5, 2, cfg, 4, 1).actor.params,
             "training moved the actor"
         );
+    }
+
+    /// The action search only adds its pull: with weight 0 an update is the one without it,
+    /// bit for bit (its draws come from their own stream); with weight 1 the actor moves
+    /// differently; the update is the same on any number of shards.
+    #[test]
+    fn an_action_search_of_weight_zero_is_plain_td3_and_any_other_pulls_the_actor() {
+        let cfg = |action_search, search_weight| Td3Config {
+            hidden: 32,
+            batch_size: 24,
+            action_search,
+            search_weight,
+            ..Td3Config::default()
+        };
+        let run = |cfg: Td3Config, threads| {
+            let mut agent = Td3::new(5, 2, cfg, 8, threads);
+            for k in 0..6 {
+                agent.update(&filled_batch(24, 5, 2, k));
+            }
+            (agent.actor.params.clone(), agent.critics[1].params.clone())
+        };
+        let plain = run(cfg(0, 1.0), 1);
+        assert_eq!(run(cfg(16, 0.0), 1), plain);
+        let pulled = run(cfg(16, 1.0), 1);
+        assert_ne!(pulled.0, plain.0);
+        let sharded = run(cfg(16, 1.0), 3);
+        for (a, b) in pulled.0.iter().zip(&sharded.0) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
     }
 
     #[test]

@@ -59,6 +59,9 @@ pub const MAX_TRAINING_EPISODE_STEPS: usize = 100_000;
 /// the "return" is a whole episode's and the pending window a whole episode's states.
 pub const MAX_N_STEP: usize = 500;
 
+/// Most candidate actions the action search may compare (`agent.td3.action_search`).
+pub const MAX_ACTION_SEARCH: usize = 1024;
+
 /// The exploration noise unless a run says otherwise (the training loop's own default).
 pub use crate::rl::train::DEFAULT_EXPLORATION_NOISE;
 
@@ -225,6 +228,12 @@ impl RunConfig {
                 0.0,
                 true,
             ),
+            (
+                "agent.td3.search_weight",
+                self.agent.td3.search_weight,
+                0.0,
+                true,
+            ),
             ("agent.encoder_lr", self.agent.encoder_lr, 0.0, false),
             ("agent.beta", self.agent.beta, 0.0, true),
             ("agent.lambda", self.agent.lambda, 0.0, true),
@@ -299,6 +308,12 @@ impl RunConfig {
                 1 << 20,
             ),
             ("agent.latent", self.agent.latent, 1, max_width),
+            (
+                "agent.td3.action_search",
+                self.agent.td3.action_search,
+                0,
+                MAX_ACTION_SEARCH,
+            ),
         ];
         // an absent training episode length is the world's own, checked with the world
         let training_episode_steps = self
@@ -1001,6 +1016,14 @@ mod tests {
             (
                 "agent.td3.policy_average",
                 Box::new(|c| c.agent.td3.policy_average = 1.5),
+            ),
+            (
+                "agent.td3.action_search",
+                Box::new(|c| c.agent.td3.action_search = 5000),
+            ),
+            (
+                "agent.td3.search_weight",
+                Box::new(|c| c.agent.td3.search_weight = f32::NAN),
             ),
             ("agent.latent", Box::new(|c| c.agent.latent = 5000)),
             (
