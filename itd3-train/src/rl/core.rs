@@ -261,8 +261,9 @@ pub trait Networks: Sync {
     fn policy_value(&self, online: &Weights<'_>, obs: &[f32], t: &mut Self::Tapes, q: &mut [f32]);
     /// Step 7: the policy's action `π(s)` of the latest [`Networks::policy_value`]: `(b, m)`.
     fn policy_action<'t>(&self, t: &'t Self::Tapes) -> &'t [f32];
-    /// Step 7 with an action search: `Q₁(s, a)` at other actions `a: (b, m)` into `q`, on
-    /// buffers that leave the tape of [`Networks::policy_value`] as it was.
+    /// Step 7 with an action search: `min(Q₁, Q₂)(s, a)` of the online critics at actions
+    /// `a: (b, m)` into `q`, on buffers that leave the tape of [`Networks::policy_value`] as it
+    /// was.
     fn probe_value(
         &self,
         online: &Weights<'_>,
@@ -306,15 +307,16 @@ struct Shard<T> {
     critic_grads: [Vec<f32>; 2],
     actor_grad: Vec<f32>,
     latent_grad: Vec<f32>,
-    /// The action search's draws for these rows `(k, b, m)`, a candidate, `Q₁` of it, the
-    /// best candidate and its `Q₁`, and the pull `∂L/∂π(s)` towards it: empty without one.
+    /// The action search's draws for these rows `(k, b, m)`, a candidate and its
+    /// `min(Q₁, Q₂)`, the best action so far and its value, and the pull `∂L/∂π(s)` towards
+    /// it: empty without a search.
     search_noise: Vec<f32>,
     candidate: Vec<f32>,
     candidate_q: Vec<f32>,
     best: Vec<f32>,
     best_q: Vec<f32>,
     pull: Vec<f32>,
-    /// Rows whose best candidate beat `π(s)`.
+    /// Rows where a candidate beat `π(s)`.
     improved: usize,
     /// Sums over the rows: squared errors of each critic, Q₁, y, bonus, Q₁(s, π(s)); max Q₁.
     sq_err: [f32; 2],
@@ -366,8 +368,9 @@ impl<T> Shard<T> {
     }
 }
 
-/// The action search of one shard (step 7): each row's best of `search` candidates by `Q₁`
-/// into `best` and `best_q` (`best_q` stays −∞ for a row no candidate is finite for).
+/// The action search of one shard (step 7): each row's best action by `min(Q₁, Q₂)` among
+/// `π(s)` and `search` candidates into `best` and `best_q`, and the number of rows where a
+/// candidate beat `π(s)` (the rows the actor is pulled in) into `improved`.
 fn action_search<N: Networks>(
     nets: &N,
     on: &Weights<'_>,
@@ -376,7 +379,9 @@ fn action_search<N: Networks>(
     m: usize,
 ) {
     let rows = s.batch.rows;
-    s.best_q.fill(f32::NEG_INFINITY);
+    s.best.copy_from_slice(nets.policy_action(&s.tapes));
+    nets.probe_value(on, &s.batch.obs, &s.best, &mut s.tapes, &mut s.best_q);
+    let mut improved = vec![false; rows];
     for k in 0..search {
         let draw = &s.search_noise[k * rows * m..(k + 1) * rows * m];
         let pi = nets.policy_action(&s.tapes);
@@ -397,13 +402,14 @@ fn action_search<N: Networks>(
         for i in 0..rows {
             if s.candidate_q[i] > s.best_q[i] {
                 s.best_q[i] = s.candidate_q[i];
+                improved[i] = true;
                 for j in 0..m {
                     s.best[j * rows + i] = s.candidate[j * rows + i];
                 }
             }
         }
     }
-    s.improved = (0..rows).filter(|&i| s.best_q[i] > s.q[i]).count();
+    s.improved = improved.iter().filter(|&&b| b).count();
 }
 
 /// Runs `f` on every shard, in parallel when there is more than one.
@@ -850,14 +856,9 @@ impl<N: Networks> Agent for ActorCritic<N> {
                 s.dq.fill(-1.0 / full as f32);
                 let pull = pull.map(|scale| {
                     let pi = nets.policy_action(&s.tapes);
-                    let rows = s.batch.rows;
                     for (idx, p) in s.pull.iter_mut().enumerate() {
-                        let i = idx % rows;
-                        *p = if s.best_q[i] > s.q[i] {
-                            scale * (pi[idx] - s.best[idx])
-                        } else {
-                            0.0
-                        };
+                        // zero where no candidate beat π(s): its best is π(s) itself
+                        *p = scale * (pi[idx] - s.best[idx]);
                     }
                     &s.pull[..]
                 });
@@ -962,9 +963,10 @@ mod tests {
         (pi, s.actor_grad.clone())
     }
 
-    /// The search finds each row's best candidate by `Q₁` (recomputed here one candidate at a
-    /// time), counts the rows it beats `π(s)` in, and leaves the policy's tape as it was: the
-    /// actor's gradient after a search is the one without, bit for bit.
+    /// The search finds each row's best action by `min(Q₁, Q₂)` among `π(s)` and the
+    /// candidates (recomputed here one candidate at a time), counts the rows a candidate beats
+    /// `π(s)` in, and leaves the policy's tape as it was: the actor's gradient after a search
+    /// is the one without, bit for bit.
     #[test]
     fn the_action_search_finds_each_rows_best_candidate_and_leaves_the_policy_tape_alone() {
         let (n, m, rows, k_all) = (5, 2, 10, 8);
@@ -985,8 +987,20 @@ mod tests {
         let s = &agent.shards[0];
         let critic = agent.critic_net().clone();
         let mut tape = MlpTape::new(&critic, rows);
-        let mut best_q = vec![f32::NEG_INFINITY; rows];
-        let mut best = vec![0.0; rows * m];
+        let mut value = |a: &[f32]| -> Vec<f32> {
+            let sa: Vec<f32> = batch.obs.iter().chain(a).copied().collect();
+            let mut q = vec![0.0; rows];
+            for (i, c) in agent.critics.iter().enumerate() {
+                critic.forward(&c.params, &sa, &mut tape, Par::Seq);
+                for (q, &v) in q.iter_mut().zip(tape.output()) {
+                    *q = if i == 0 { v } else { q.min(v) };
+                }
+            }
+            q
+        };
+        let mut best_q = value(&pi);
+        let mut best = pi.clone();
+        let mut beaten = vec![false; rows];
         for k in 0..k_all {
             let draw = &s.search_noise[k * rows * m..(k + 1) * rows * m];
             let cand: Vec<f32> = if k < k_all / 2 {
@@ -998,19 +1012,19 @@ mod tests {
                 draw.to_vec()
             };
             assert!(cand.iter().all(|a| (-1.0..=1.0).contains(a)));
-            let sa: Vec<f32> = batch.obs.iter().chain(&cand).copied().collect();
-            critic.forward(&agent.critics[0].params, &sa, &mut tape, Par::Seq);
+            let q = value(&cand);
             for i in 0..rows {
-                if tape.output()[i] > best_q[i] {
-                    best_q[i] = tape.output()[i];
+                if q[i] > best_q[i] {
+                    best_q[i] = q[i];
                     best[i] = cand[i];
                     best[rows + i] = cand[rows + i];
+                    beaten[i] = true;
                 }
             }
         }
         assert_eq!(s.best_q, best_q);
         assert_eq!(s.best, best);
-        let improved = (0..rows).filter(|&i| best_q[i] > s.q[i]).count();
+        let improved = beaten.iter().filter(|&&b| b).count();
         assert_eq!(s.improved, improved);
         assert!(
             improved > 0,

@@ -364,16 +364,17 @@ impl Networks for LatentNets {
             .predictor
             .forward(w.latent, zs, action, &mut t.pred_target, Par::Seq);
         let tape = &mut t.critics[1];
-        self.critic.forward(
-            w.critics[0],
-            obs,
-            action,
-            zs,
-            &t.pred_target.out,
-            tape,
-            Par::Seq,
-        );
-        q.copy_from_slice(&tape.q);
+        for (i, critic) in w.critics.iter().enumerate() {
+            self.critic
+                .forward(critic, obs, action, zs, &t.pred_target.out, tape, Par::Seq);
+            if i == 0 {
+                q.copy_from_slice(&tape.q);
+            } else {
+                for (q, &q2) in q.iter_mut().zip(&tape.q) {
+                    *q = q.min(q2);
+                }
+            }
+        }
     }
 
     #[allow(clippy::too_many_arguments)]

@@ -55,10 +55,10 @@ pub struct Td3Config {
     #[serde(default)]
     pub policy_average: f32,
     /// Candidate actions of the action search (ours; docs/design.md §3): at every actor
-    /// update each row's `π(s)` is compared by `Q₁` with this many others (half drawn around
-    /// it, σ = [`SEARCH_SIGMA`], half uniform over the action box), and the actor is also
-    /// pulled towards the best of them where it beats `π(s)`. 0, the default: the paper's
-    /// actor loss.
+    /// update each row's `π(s)` is compared by `min(Q₁, Q₂)` with this many others (half
+    /// drawn around it, σ = [`SEARCH_SIGMA`], half uniform over the action box), and the actor
+    /// is also pulled towards the best of them where it beats `π(s)`. 0, the default: the
+    /// paper's actor loss.
     #[serde(default)]
     pub action_search: usize,
     /// Weight `w` of the action search's pull `w · mean|Q₁| · mean ‖π(s) − a*‖²` (scaled by
@@ -235,11 +235,15 @@ impl Networks for PlainNets {
         t: &mut PlainTapes,
         q: &mut [f32],
     ) {
-        // the second critic's tape and input buffer are free after step 6
+        // the second critic's tape and the input gradient's buffer are free after step 6
         concat_columns(&mut t.dsa, obs, action);
         let tape = &mut t.critics[1];
         self.critic.forward(w.critics[0], &t.dsa, tape, Par::Seq);
         q.copy_from_slice(tape.output());
+        self.critic.forward(w.critics[1], &t.dsa, tape, Par::Seq);
+        for (q, &q2) in q.iter_mut().zip(tape.output()) {
+            *q = q.min(q2);
+        }
     }
 
     #[allow(clippy::too_many_arguments)]
