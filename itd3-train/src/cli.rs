@@ -220,6 +220,12 @@ struct TrainArgs {
     /// paper's deployed actor.
     #[arg(long, default_value_t = 0.0)]
     policy_average: f32,
+    /// Candidate actions of the action search (ours): every actor update compares each
+    /// sampled state's π(s) by min(Q₁, Q₂) with this many others (half around it, half
+    /// uniform) and pulls the actor towards the best where it wins; 0: none, the paper's actor
+    /// loss.
+    #[arg(long, default_value_t = 0)]
+    action_search: usize,
     /// Give the critics, never the actor, privileged features of the training world: the
     /// free-path distance to the goal and its direction (an asymmetric actor-critic, ours;
     /// the policy and its weight file are unchanged).
@@ -377,6 +383,12 @@ struct CompareArgs {
     /// paper's deployed actor.
     #[arg(long, default_value_t = 0.0)]
     policy_average: f32,
+    /// Candidate actions of the action search (ours): every actor update compares each
+    /// sampled state's π(s) by min(Q₁, Q₂) with this many others (half around it, half
+    /// uniform) and pulls the actor towards the best where it wins; 0: none, the paper's actor
+    /// loss.
+    #[arg(long, default_value_t = 0)]
+    action_search: usize,
     /// Train every run with a privileged critic (as `train --privileged-critic`).
     #[arg(long)]
     privileged_critic: bool,
@@ -534,6 +546,7 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     cfg.agent.td3.value_clip_every = args.value_clip_every;
     cfg.train.exploration_noise = args.exploration_noise;
     cfg.agent.td3.policy_average = args.policy_average;
+    cfg.agent.td3.action_search = args.action_search;
     cfg.agent.td3.privileged_critic = args.privileged_critic;
     cfg.train.n_step = args.n_step;
     cfg.training_episode_steps =
@@ -1100,6 +1113,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         value_clip_every: args.value_clip_every,
         exploration_noise: args.exploration_noise,
         policy_average: args.policy_average,
+        action_search: args.action_search,
         privileged_critic: args.privileged_critic,
         n_step: args.n_step,
         training_episode_steps: args.training_episode_steps,
@@ -1586,6 +1600,7 @@ mod tests {
         assert_eq!(c.value_clip_every, t.value_clip_every);
         assert_eq!(c.exploration_noise, t.exploration_noise);
         assert_eq!(c.policy_average, t.policy_average);
+        assert_eq!(c.action_search, t.action_search);
         assert_eq!(c.privileged_critic, t.privileged_critic);
         assert_eq!(c.n_step, t.n_step);
         assert_eq!(c.training_episode_steps, t.training_episode_steps);

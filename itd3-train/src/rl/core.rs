@@ -307,10 +307,11 @@ struct Shard<T> {
     critic_grads: [Vec<f32>; 2],
     actor_grad: Vec<f32>,
     latent_grad: Vec<f32>,
-    /// The action search's draws for these rows `(k, b, m)`, a candidate and its
-    /// `min(Q₁, Q₂)`, the best action so far and its value, and the pull `∂L/∂π(s)` towards
-    /// it: empty without a search.
+    /// The action search's draws for these rows `(k, b, m)`, `min(Q₁, Q₂)` at `π(s)`, a
+    /// candidate and its value, the best action so far and its value, and the pull
+    /// `∂L/∂π(s)` towards it: empty without a search.
     search_noise: Vec<f32>,
+    policy_q: Vec<f32>,
     candidate: Vec<f32>,
     candidate_q: Vec<f32>,
     best: Vec<f32>,
@@ -352,6 +353,7 @@ impl<T> Shard<T> {
             actor_grad: vec![0.0; actor],
             latent_grad: vec![0.0; latent],
             search_noise: searched(search * rows * m),
+            policy_q: searched(rows),
             candidate: searched(rows * m),
             candidate_q: searched(rows),
             best: searched(rows * m),
@@ -380,8 +382,8 @@ fn action_search<N: Networks>(
 ) {
     let rows = s.batch.rows;
     s.best.copy_from_slice(nets.policy_action(&s.tapes));
-    nets.probe_value(on, &s.batch.obs, &s.best, &mut s.tapes, &mut s.best_q);
-    let mut improved = vec![false; rows];
+    nets.probe_value(on, &s.batch.obs, &s.best, &mut s.tapes, &mut s.policy_q);
+    s.best_q.copy_from_slice(&s.policy_q);
     for k in 0..search {
         let draw = &s.search_noise[k * rows * m..(k + 1) * rows * m];
         let pi = nets.policy_action(&s.tapes);
@@ -399,17 +401,23 @@ fn action_search<N: Networks>(
             &mut s.tapes,
             &mut s.candidate_q,
         );
-        for i in 0..rows {
-            if s.candidate_q[i] > s.best_q[i] {
-                s.best_q[i] = s.candidate_q[i];
-                improved[i] = true;
+        let rows_q = s.candidate_q.iter().zip(s.best_q.iter_mut()).enumerate();
+        for (i, (&q, best_q)) in rows_q {
+            if q > *best_q {
+                *best_q = q;
                 for j in 0..m {
                     s.best[j * rows + i] = s.candidate[j * rows + i];
                 }
             }
         }
     }
-    s.improved = improved.iter().filter(|&&b| b).count();
+    // the best value only ever rises strictly: above π(s)'s where a candidate beat it
+    s.improved = s
+        .best_q
+        .iter()
+        .zip(&s.policy_q)
+        .filter(|(b, p)| b > p)
+        .count();
 }
 
 /// Runs `f` on every shard, in parallel when there is more than one.
