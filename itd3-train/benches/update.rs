@@ -1,10 +1,10 @@
 //! One update at batch 256, on one thread and on two, for the three configurations the
 //! trainer's speed is judged by: TD3 with the paper's widths, ITD3 with the paper's widths and
-//! ITD3 compact. Throughput is in FLOP of matrix products (criterion prints it as elem/s), so
-//! the figures read as GFLOP/s; the `faer_matmul` group measures faer's own f32 product at the
-//! shapes the updates use, in the same run, for the fraction of the machine's peak. Each timing
-//! loop runs inside its rayon pool, as the trainer's loop does.
-
+//! ITD3 compact; and the compact presets with and without the action search. Throughput is in
+//! FLOP of matrix products (criterion prints it as elem/s), so the figures read as GFLOP/s;
+//! the `faer_matmul` group measures faer's own f32 product at the shapes the updates use, in
+//! the same run, for the fraction of the machine's peak. Each timing loop runs inside its
+//! rayon pool, as the trainer's loop does.
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
@@ -102,6 +102,32 @@ fn bench_updates(c: &mut Criterion) {
     }
 }
 
+/// What the action search (`agent.td3.action_search`, 8 candidates) adds to one update of the
+/// compact presets, TD3 and ITD3, on one thread: the same update with and without it.
+fn bench_action_search(c: &mut Criterion) {
+    let batch = random_batch(BATCH);
+    let mut group = c.benchmark_group("action_search_compact_b256");
+    group.sample_size(30);
+    let pool = pool(1);
+    for itd3 in [false, true] {
+        for candidates in [0, 8] {
+            let mut cfg = Itd3Config::default();
+            cfg.td3.hidden = 64;
+            cfg.latent = 64;
+            cfg.td3.action_search = candidates;
+            let mut agent: Box<dyn Agent + Send> = if itd3 {
+                Box::new(Itd3::new(OBS, ACT, cfg, 0, 1))
+            } else {
+                Box::new(Td3::new(OBS, ACT, cfg.td3, 0, 1))
+            };
+            let algo = if itd3 { "itd3" } else { "td3" };
+            let id = BenchmarkId::new(algo, format!("candidates_{candidates}"));
+            group.bench_function(id, |b| pool.install(|| b.iter(|| agent.update(&batch))));
+        }
+    }
+    group.finish();
+}
+
 /// A rayon pool of exactly `threads` workers, as the trainer runs.
 fn pool(threads: usize) -> rayon::ThreadPool {
     rayon::ThreadPoolBuilder::new()
@@ -171,5 +197,5 @@ fn bench_faer(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_updates, bench_faer);
+criterion_group!(benches, bench_updates, bench_action_search, bench_faer);
 criterion_main!(benches);
