@@ -5,6 +5,7 @@
 //! the `faer_matmul` group measures faer's own f32 product at the shapes the updates use, in
 //! the same run, for the fraction of the machine's peak. Each timing loop runs inside its
 //! rayon pool, as the trainer's loop does.
+
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
