@@ -90,11 +90,7 @@ fn main() {
     println!("| world | actor | critics' pick of {CANDIDATES} |");
     println!("|---|---|---|");
     for name in worlds {
-        let world = match name.as_str() {
-            "default" => WorldConfig::default(),
-            "generated" => WorldConfig::generated(),
-            file => WorldConfig::from_path(std::path::Path::new(file)).expect("world file"),
-        };
+        let world = WorldConfig::from_name_or_path(std::path::Path::new(name)).expect("world");
         let cells: Vec<String> = [false, true]
             .into_iter()
             .map(|pick| {

@@ -64,11 +64,7 @@ fn main() {
     println!("| world | as is | turn when standing | action noise 0.1 |");
     println!("|---|---|---|---|");
     for name in worlds {
-        let world = match name.as_str() {
-            "default" => WorldConfig::default(),
-            "generated" => WorldConfig::generated(),
-            file => WorldConfig::from_path(std::path::Path::new(file)).expect("world file"),
-        };
+        let world = WorldConfig::from_name_or_path(std::path::Path::new(name)).expect("world");
         let (world, _) = world_for_weights(&world, &bytes).expect("weights for the world");
         let cells: Vec<String> = [Probe::AsIs, Probe::TurnWhenStanding, Probe::Noise]
             .into_iter()

@@ -486,10 +486,9 @@ fn n_step(s: &str) -> Result<usize, String> {
 /// A world file, or a built-in world by name (`default`, `generated`); the default world if
 /// none is given.
 fn load_world(path: &Option<PathBuf>) -> Result<WorldConfig, RunError> {
-    Ok(match path.as_ref().map(|p| (p, p.to_str())) {
-        None | Some((_, Some("default"))) => WorldConfig::default(),
-        Some((_, Some("generated"))) => WorldConfig::generated(),
-        Some((p, _)) => WorldConfig::from_path(p)?,
+    Ok(match path {
+        None => WorldConfig::default(),
+        Some(p) => WorldConfig::from_name_or_path(p)?,
     })
 }
 

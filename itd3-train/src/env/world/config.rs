@@ -400,6 +400,16 @@ impl WorldConfig {
         Ok(config)
     }
 
+    /// A built-in world by name (`default`, `generated`), or else a world file as
+    /// [`Self::from_path`] reads it: what `--world` takes.
+    pub fn from_name_or_path(path: &Path) -> Result<Self, WorldError> {
+        match path.to_str() {
+            Some("default") => Ok(Self::default()),
+            Some("generated") => Ok(Self::generated()),
+            _ => Self::from_path(path),
+        }
+    }
+
     /// The world as TOML (what `from_path` reads back).
     pub fn to_toml(&self) -> String {
         toml::to_string(self).unwrap_or_default()
