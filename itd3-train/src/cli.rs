@@ -27,8 +27,8 @@ use crate::run::{
     create_run_dir, evaluate_file, export_both, io, obs_dim, read_checkpoint, read_config,
     read_metrics, world_for_weights, write_checkpoint, write_config, write_metrics, Algo, AnyAgent,
     BestPolicy, Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy,
-    DEFAULT_EXPLORATION_NOISE, DEFAULT_GENERATED_SHARE, DEFAULT_N_STEP, DEFAULT_PROGRESS_METRIC,
-    DEFAULT_VALUE_CLIP_EVERY,
+    DEFAULT_ACTION_SEARCH, DEFAULT_EXPLORATION_NOISE, DEFAULT_GENERATED_SHARE, DEFAULT_N_STEP,
+    DEFAULT_PROGRESS_METRIC, DEFAULT_VALUE_CLIP_EVERY,
 };
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -224,7 +224,7 @@ struct TrainArgs {
     /// sampled state's π(s) by min(Q₁, Q₂) with this many others (half around it, half
     /// uniform) and pulls the actor towards the best where it wins; 0: none, the paper's actor
     /// loss.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = DEFAULT_ACTION_SEARCH)]
     action_search: usize,
     /// Give the critics, never the actor, privileged features of the training world: the
     /// free-path distance to the goal and its direction (an asymmetric actor-critic, ours;
@@ -387,7 +387,7 @@ struct CompareArgs {
     /// sampled state's π(s) by min(Q₁, Q₂) with this many others (half around it, half
     /// uniform) and pulls the actor towards the best where it wins; 0: none, the paper's actor
     /// loss.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = DEFAULT_ACTION_SEARCH)]
     action_search: usize,
     /// Train every run with a privileged critic (as `train --privileged-critic`).
     #[arg(long)]

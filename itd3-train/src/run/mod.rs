@@ -59,6 +59,12 @@ pub const MAX_TRAINING_EPISODE_STEPS: usize = 100_000;
 /// the "return" is a whole episode's and the pending window a whole episode's states.
 pub const MAX_N_STEP: usize = 500;
 
+/// Candidate actions of the action search unless a run says otherwise: 8 (ours; the paper's
+/// actor loss has none, `--action-search 0`). Measured in the README: with ITD3 it collides
+/// less in every room and succeeds far more often in `office` and `corridors`
+/// (docs/design.md §3).
+pub const DEFAULT_ACTION_SEARCH: usize = 8;
+
 /// Most candidate actions the action search may compare (`agent.td3.action_search`).
 pub const MAX_ACTION_SEARCH: usize = 1024;
 
@@ -160,6 +166,7 @@ impl RunConfig {
         agent.intrinsic_max_decay = crate::rl::itd3::DECAYING_MAX;
         world.reward.progress_metric = DEFAULT_PROGRESS_METRIC;
         agent.td3.value_clip_every = DEFAULT_VALUE_CLIP_EVERY;
+        agent.td3.action_search = DEFAULT_ACTION_SEARCH;
         let train = TrainConfig {
             n_step: DEFAULT_N_STEP,
             ..TrainConfig::default()
