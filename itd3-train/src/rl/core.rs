@@ -15,7 +15,9 @@
 //! 6. critic regression on `mean (Q_i(s, a) − y)²`, one Adam step per critic;
 //!    (ITD3) the latent loss's gradient, taken in the same pass;
 //! 7. every `policy_delay` updates, the actor ascends `Q₁(s, π(s))` (through the updated Q₁)
-//!    plus the saturation penalty, one Adam step;
+//!    plus the saturation penalty, and with an action search (`action_search > 0`, ours) is
+//!    also pulled towards the best of `K` sampled actions by `min(Q₁, Q₂)`
+//!    ([`Networks::probe_value`]), one Adam step;
 //! 8. (ITD3) one Adam step of the latent networks, last, so every earlier step saw the latents
 //!    as they were at the start of the update;
 //! 9. every `policy_delay` updates, every target copy moves by τ, and with a policy average
