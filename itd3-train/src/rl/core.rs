@@ -454,6 +454,9 @@ pub struct ActorCritic<N: Networks> {
     seed: u64,
     target_noise: Normal<f32>,
     noise: Vec<f32>,
+    /// The action search's draws of one update for the whole batch, `(k, B, m)` (empty
+    /// without a search).
+    search_draws: Vec<f32>,
     shards: Vec<Shard<N::Tapes>>,
     whole: N::Whole,
     act_tapes: N::Tapes,
@@ -510,6 +513,7 @@ impl<N: Networks> ActorCritic<N> {
             whole: nets.whole(cfg.batch_size),
             act_tapes: nets.tapes(1),
             noise: vec![0.0; cfg.batch_size * m],
+            search_draws: vec![0.0; cfg.action_search * cfg.batch_size * m],
             shards,
             nets,
             cfg,
@@ -596,27 +600,18 @@ impl<N: Networks> ActorCritic<N> {
             self.updates,
         ));
         let around = Normal::new(0.0, SEARCH_SIGMA).expect("a positive constant σ");
-        let draws: Vec<f32> = (0..k_all * full * m)
-            .map(|i| {
-                if i / (full * m) < k_all / 2 {
-                    around.sample(&mut rng)
-                } else {
-                    rng.random_range(-1.0..=1.0)
-                }
-            })
-            .collect();
-        let mut start = 0;
-        for shard in &mut self.shards {
-            let rows = shard.batch.rows;
-            for k in 0..k_all {
-                for j in 0..m {
-                    let from = k * full * m + j * full + start;
-                    let to = k * rows * m + j * rows;
-                    shard.search_noise[to..to + rows].copy_from_slice(&draws[from..from + rows]);
-                }
-            }
-            start += rows;
+        let block = full * m;
+        for (i, d) in self.search_draws.iter_mut().enumerate() {
+            *d = if i / block < k_all / 2 {
+                around.sample(&mut rng)
+            } else {
+                rng.random_range(-1.0..=1.0)
+            };
         }
+        // (k, B, m) is k·m columns of B rows
+        hand_out_rows(&self.search_draws, full, &mut self.shards, |s| {
+            &mut s.search_noise
+        });
     }
 
     /// Draws the target-policy noise of this update for the whole batch, in one stream so
@@ -633,16 +628,27 @@ impl<N: Networks> ActorCritic<N> {
                 .sample(&mut rng)
                 .clamp(-cfg.noise_clip, cfg.noise_clip);
         }
-        let (full, m) = (cfg.batch_size, self.nets.act_dim());
-        let mut start = 0;
-        for shard in &mut self.shards {
-            let rows = shard.batch.rows;
-            for j in 0..m {
-                shard.noise[j * rows..(j + 1) * rows]
-                    .copy_from_slice(&self.noise[j * full + start..j * full + start + rows]);
-            }
-            start += rows;
+        hand_out_rows(&self.noise, cfg.batch_size, &mut self.shards, |s| {
+            &mut s.noise
+        });
+    }
+}
+
+/// Copies each shard its rows of `whole`, columns of `full` rows each (column-major, as every
+/// batch buffer), into the shard's buffer `dst` of the same columns over its own rows.
+fn hand_out_rows<T>(
+    whole: &[f32],
+    full: usize,
+    shards: &mut [Shard<T>],
+    dst: impl Fn(&mut Shard<T>) -> &mut Vec<f32>,
+) {
+    let mut start = 0;
+    for shard in shards {
+        let rows = shard.batch.rows;
+        for (j, column) in whole.chunks_exact(full).enumerate() {
+            dst(shard)[j * rows..(j + 1) * rows].copy_from_slice(&column[start..start + rows]);
         }
+        start += rows;
     }
 }
 
