@@ -117,9 +117,13 @@ struct HilArgs {
     /// What the board gets each step: the raw scan (it bins it itself) or the observation.
     #[arg(long, value_enum, default_value = "scan")]
     input: Input,
-    /// Milliseconds to wait for each reply before giving up on the board.
+    /// Milliseconds to wait for each reply before re-synchronising with the board.
     #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..))]
     timeout_ms: u64,
+    /// Re-synchronisations one request may take after a lost or damaged frame before the run
+    /// stops with an error (0: the first lost frame stops it).
+    #[arg(long, default_value_t = hil::DEFAULT_RESYNCS)]
+    resyncs: u32,
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -958,6 +962,8 @@ struct HilFigures {
     action_mismatches: usize,
     round_trip_us: Option<Spread>,
     act_cycles: Option<Spread>,
+    /// Recoveries from lost or damaged frames.
+    resyncs: Vec<hil::Resync>,
 }
 
 fn eval_json(r: &EvalReport) -> EvalJson {
@@ -981,11 +987,14 @@ fn hil(args: HilArgs) -> Result<(), RunError> {
     })?;
     let world = binned_for(&load_world(&args.world)?, &weights)?;
     let _ = ctrlc::set_handler(|| INTERRUPTED.store(true, Ordering::Relaxed));
-    let timeout = Duration::from_millis(args.timeout_ms);
+    let limits = hil::LinkLimits {
+        timeout: Duration::from_millis(args.timeout_ms),
+        resyncs: args.resyncs,
+    };
     let episodes = args.episodes as usize;
     let (report, board) = if let Some(port) = &args.port {
         let link = hil::open_serial(port, args.baud)?;
-        let mut board = Board::connect(link, timeout, Some(&INTERRUPTED))?;
+        let mut board = Board::connect(link, limits, Some(&INTERRUPTED))?;
         let r = hil::run_episodes(
             &mut board, &weights, &world, episodes, args.seed, args.input,
         )?;
@@ -996,7 +1005,7 @@ fn hil(args: HilArgs) -> Result<(), RunError> {
             .clone()
             .unwrap_or_else(|| PathBuf::from(hil::qemu::DEFAULT_FIRMWARE));
         let (_qemu, link) = Qemu::start(&firmware)?;
-        let mut board = Board::connect(link, timeout, Some(&INTERRUPTED))?;
+        let mut board = Board::connect(link, limits, Some(&INTERRUPTED))?;
         let r = hil::run_episodes(
             &mut board, &weights, &world, episodes, args.seed, args.input,
         )?;
@@ -1013,6 +1022,7 @@ fn hil(args: HilArgs) -> Result<(), RunError> {
                 action_mismatches: report.mismatches,
                 round_trip_us: report.round_trip_us,
                 act_cycles: report.act_cycles,
+                resyncs: report.resyncs.clone(),
             },
         };
         out!("{}", serde_json::to_string(&j).unwrap_or_default());
@@ -1040,6 +1050,18 @@ fn hil(args: HilArgs) -> Result<(), RunError> {
             report.steps - report.mismatches,
             report.steps
         );
+        for r in &report.resyncs {
+            out!(
+                "re-synchronised after request {}: {}{}",
+                r.seq,
+                r.cause,
+                if r.held_partial_frame {
+                    " (the board held the start of a frame whose end never arrived)"
+                } else {
+                    ""
+                }
+            );
+        }
     }
     if report.mismatches > 0 {
         return Err(RunError::Run(format!(

@@ -78,6 +78,24 @@ pub enum HilError {
     Interrupted,
 }
 
+impl HilError {
+    /// A fault of the link rather than of the board or the request: a frame lost or damaged
+    /// on the way, in either direction. [`Board`] recovers from these by re-synchronising.
+    pub fn is_link_fault(&self) -> bool {
+        match self {
+            HilError::Timeout(_) | HilError::Damaged(_) => true,
+            HilError::Refused { code, .. } => matches!(
+                code,
+                ErrorCode::BadFraming
+                    | ErrorCode::Truncated
+                    | ErrorCode::Oversized
+                    | ErrorCode::BadCrc
+            ),
+            _ => false,
+        }
+    }
+}
+
 /// A byte stream to a board: reads return within a short time-out (`TimedOut`/`WouldBlock`
 /// when nothing arrived), so that a silent board or Ctrl-C is noticed.
 pub trait Link: Read + Write {}
@@ -87,6 +105,43 @@ impl<T: Read + Write> Link for T {}
 /// How long a single read of the link may block before the deadline and Ctrl-C are checked.
 pub const POLL: Duration = Duration::from_millis(20);
 
+/// Re-synchronisations one request may take by default before its loss is an error.
+pub const DEFAULT_RESYNCS: u32 = 3;
+
+/// While re-synchronising, the link counts as drained after this long without a byte.
+const DRAIN_QUIET: Duration = Duration::from_millis(100);
+
+/// How long the host waits for a board, and how often it recovers from a lost frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LinkLimits {
+    /// How long to wait for each reply.
+    pub timeout: Duration,
+    /// Re-synchronisations one request may take before its loss is an error (0: none).
+    pub resyncs: u32,
+}
+
+impl LinkLimits {
+    /// `timeout` per reply and [`DEFAULT_RESYNCS`] re-synchronisations per request.
+    pub const fn new(timeout: Duration) -> Self {
+        Self {
+            timeout,
+            resyncs: DEFAULT_RESYNCS,
+        }
+    }
+}
+
+/// One recovery from a lost or damaged frame (see [`Board::request`]).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct Resync {
+    /// Sequence number of the request whose frame, or whose reply, was lost or damaged.
+    pub seq: u32,
+    /// What went wrong, as the error would have said.
+    pub cause: String,
+    /// The board answered the flushing delimiter with an error frame: it was holding the
+    /// start of a request whose end (its delimiter among it) never arrived.
+    pub held_partial_frame: bool,
+}
+
 /// One action of the board and what it cost.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BoardAction {
@@ -94,7 +149,8 @@ pub struct BoardAction {
     pub normalized: [f32; 2],
     /// Cycles the board spent in `act`, if it counts them.
     pub cycles: Option<u32>,
-    /// From the request's first byte written to the reply's last byte read.
+    /// From the request's first byte written to the reply's last byte read, any
+    /// re-synchronisation on the way included.
     pub round_trip: Duration,
 }
 
@@ -115,19 +171,22 @@ struct Line<L: Link> {
 pub struct Board<L: Link> {
     line: Line<L>,
     info: BoardInfo,
+    resyncs: u32,
+    log: Vec<Resync>,
 }
 
 impl<L: Link> Board<L> {
     /// Opens a session: flushes any half-sent frame, says hello and reads the board's specs.
-    /// `interrupted`, when set (by a Ctrl-C handler), stops any wait.
+    /// A hello lost on the link is sent again, up to `limits.resyncs` times. `interrupted`,
+    /// when set (by a Ctrl-C handler), stops any wait.
     pub fn connect(
         link: L,
-        timeout: Duration,
+        limits: LinkLimits,
         interrupted: Option<&'static AtomicBool>,
     ) -> Result<Self, HilError> {
         let mut line = Line {
             link,
-            timeout,
+            timeout: limits.timeout,
             seq: 0,
             reader: Box::new(FrameReader::new()),
             pending: Vec::new(),
@@ -136,16 +195,28 @@ impl<L: Link> Board<L> {
             interrupted,
         };
         line.link.write_all(&[0])?;
-        let hello = Message::Hello {
-            protocol: PROTOCOL_VERSION,
+        let mut log = Vec::new();
+        let info = loop {
+            let seq = line.seq;
+            match line.hello() {
+                Ok(info) => break info,
+                Err(e) if e.is_link_fault() && (log.len() as u32) < limits.resyncs => {
+                    let held_partial_frame = line.flush()?;
+                    log.push(Resync {
+                        seq,
+                        cause: e.to_string(),
+                        held_partial_frame,
+                    });
+                }
+                Err(e) => return Err(e),
+            }
         };
-        match line.request(&hello)?.0 {
-            Message::Board(info) => Ok(Self { line, info }),
-            other => Err(HilError::Protocol {
-                sent: 0,
-                got: format!("{other:?}"),
-            }),
-        }
+        Ok(Self {
+            line,
+            info,
+            resyncs: limits.resyncs,
+            log,
+        })
     }
 
     /// What the board reported in its hello.
@@ -153,9 +224,57 @@ impl<L: Link> Board<L> {
         &self.info
     }
 
-    /// Sends one request and waits for its reply (see [`HilError::Refused`] for error replies).
+    /// Every re-synchronisation of this session so far.
+    pub fn resyncs(&self) -> &[Resync] {
+        &self.log
+    }
+
+    /// Sends one request and waits for its reply (see [`HilError::Refused`] for error
+    /// replies), with the time from its first byte sent to its reply's last byte read.
+    ///
+    /// A frame lost or damaged in either direction ([`HilError::is_link_fault`]) is recovered
+    /// from, up to the session's budget per request: the host sends a lone delimiter, which
+    /// ends whatever part of a frame the board holds, drains what the board sends back, opens
+    /// a new session with a hello (refusing a board whose report changed) and sends the
+    /// request again. The board keeps no state between requests but the sequence number, so
+    /// a request answered twice is answered the same way.
     pub fn request(&mut self, msg: &Message) -> Result<(Message, Duration), HilError> {
-        self.line.request(msg)
+        let start = Instant::now();
+        let mut left = self.resyncs;
+        loop {
+            let seq = self.line.seq;
+            let mut fault = match self.line.request(msg, false) {
+                Ok(reply) => return Ok((reply, start.elapsed())),
+                Err(e) if e.is_link_fault() && left > 0 => e,
+                Err(e) => return Err(e),
+            };
+            loop {
+                left -= 1;
+                match self.resync(seq, &fault) {
+                    Ok(()) => break,
+                    Err(e) if e.is_link_fault() && left > 0 => fault = e,
+                    Err(e) => return Err(e),
+                }
+            }
+        }
+    }
+
+    /// Flushes the link and opens a new session after `fault` lost request `seq`.
+    fn resync(&mut self, seq: u32, fault: &HilError) -> Result<(), HilError> {
+        let held_partial_frame = self.line.flush()?;
+        self.log.push(Resync {
+            seq,
+            cause: fault.to_string(),
+            held_partial_frame,
+        });
+        let info = self.line.hello()?;
+        if info != self.info {
+            return Err(HilError::Mismatch(format!(
+                "it reported {info:?} after a lost frame, {:?} before",
+                self.info
+            )));
+        }
+        Ok(())
     }
 
     /// Refuses a board that does not run exactly `weights` (by length and CRC).
@@ -226,28 +345,68 @@ impl<L: Link> Board<L> {
 
 impl<L: Link> Line<L> {
     /// Sends one request and waits for its reply; error replies become [`HilError::Refused`].
-    fn request(&mut self, msg: &Message) -> Result<(Message, Duration), HilError> {
+    /// With `skip_stale`, frames numbered otherwise (late replies to lost requests) are
+    /// skipped; without, they are a [`HilError::Protocol`] error.
+    fn request(&mut self, msg: &Message, skip_stale: bool) -> Result<Message, HilError> {
         let seq = self.seq;
         self.seq = self.seq.wrapping_add(1);
         let n = encode_frame(seq, msg, &mut self.scratch, &mut self.frame)
             .map_err(|code| HilError::Setup(format!("cannot encode a request: {code}")))?;
-        let start = Instant::now();
+        let deadline = Instant::now() + self.timeout;
         self.link.write_all(&self.frame[..n])?;
         self.link.flush()?;
-        let (got, reply) = self.receive(start + self.timeout)?;
-        let round_trip = start.elapsed();
-        match reply {
-            Message::Error { code, detail } => Err(HilError::Refused {
-                seq: got,
-                code,
-                detail,
-            }),
-            reply if got == seq => Ok((reply, round_trip)),
-            reply => Err(HilError::Protocol {
-                sent: seq,
-                got: format!("frame {got}: {reply:?}"),
+        loop {
+            let (got, reply) = self.receive(deadline)?;
+            return match reply {
+                _ if skip_stale && got != seq => continue,
+                Message::Error { code, detail } => Err(HilError::Refused {
+                    seq: got,
+                    code,
+                    detail,
+                }),
+                reply if got == seq => Ok(reply),
+                reply => Err(HilError::Protocol {
+                    sent: seq,
+                    got: format!("frame {got}: {reply:?}"),
+                }),
+            };
+        }
+    }
+
+    /// Says hello (a new session at the next sequence number) and returns the board's report.
+    fn hello(&mut self) -> Result<BoardInfo, HilError> {
+        let hello = Message::Hello {
+            protocol: PROTOCOL_VERSION,
+        };
+        let sent = self.seq;
+        match self.request(&hello, true)? {
+            Message::Board(info) => Ok(info),
+            other => Err(HilError::Protocol {
+                sent,
+                got: format!("{other:?}"),
             }),
         }
+    }
+
+    /// Ends whatever part of a frame either side holds and drains the link (until it has
+    /// been quiet for [`DRAIN_QUIET`], or for at most the time-out). Returns whether the
+    /// board answered with an error frame, i.e. held the start of a request.
+    fn flush(&mut self) -> Result<bool, HilError> {
+        self.link.write_all(&[0])?;
+        self.link.flush()?;
+        let start = Instant::now();
+        let mut held = false;
+        while start.elapsed() < self.timeout {
+            match self.receive(Instant::now() + DRAIN_QUIET) {
+                Ok((_, Message::Error { .. })) => held = true,
+                Ok(_) | Err(HilError::Damaged(_)) => {}
+                Err(HilError::Timeout(_)) => break,
+                Err(e) => return Err(e),
+            }
+        }
+        // a reply cut short stays in the host's reader until a delimiter ends it
+        let _ = self.reader.push(0);
+        Ok(held)
     }
 
     /// The next complete frame from the board, before `deadline`.
@@ -347,6 +506,8 @@ pub struct HilReport {
     pub round_trip_us: Option<Spread>,
     /// Cycles per `act` on the board, if it counts them.
     pub act_cycles: Option<Spread>,
+    /// Recoveries from lost or damaged frames, the session's opening included.
+    pub resyncs: Vec<Resync>,
 }
 
 /// Drives `episodes` held-out episodes (evaluation seed `seed`, the episodes `eval` runs) of
@@ -402,6 +563,7 @@ pub fn run_episodes<L: Link>(
         mismatches,
         round_trip_us: Spread::of(&mut round_trips),
         act_cycles: Spread::of(&mut cycles),
+        resyncs: board.resyncs().to_vec(),
     })
 }
 

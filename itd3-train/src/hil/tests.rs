@@ -46,7 +46,15 @@ fn board(weights: Vec<u8>) -> (UnixStream, JoinHandle<()>) {
     (host, thread)
 }
 
-const TIMEOUT: Duration = Duration::from_secs(5);
+const TIMEOUT: LinkLimits = LinkLimits::new(Duration::from_secs(5));
+
+/// `timeout` per reply and no re-synchronisation: the first lost frame is an error.
+fn no_resyncs(timeout: Duration) -> LinkLimits {
+    LinkLimits {
+        timeout,
+        resyncs: 0,
+    }
+}
 
 #[test]
 fn episodes_driven_by_the_board_match_eval_for_f32_and_int8_and_both_inputs() {
@@ -116,7 +124,7 @@ fn a_silent_board_times_out() {
     let (host, _device) = UnixStream::pair().unwrap();
     host.set_read_timeout(Some(POLL)).unwrap();
     let start = Instant::now();
-    let e = Board::connect(host, Duration::from_millis(200), None);
+    let e = Board::connect(host, no_resyncs(Duration::from_millis(200)), None);
     assert!(matches!(e, Err(HilError::Timeout(_))));
     assert!(start.elapsed() < Duration::from_secs(2));
 }
@@ -156,7 +164,7 @@ fn damaged_reply_frames_are_reported() {
     host.set_read_timeout(Some(POLL)).unwrap();
     // a frame that is no COBS encoding, in answer to the hello
     device.write_all(&[9, 1, 2, 0]).unwrap();
-    let e = Board::connect(host, TIMEOUT, None);
+    let e = Board::connect(host, no_resyncs(TIMEOUT.timeout), None);
     assert!(
         matches!(e, Err(HilError::Damaged(ErrorCode::BadFraming))),
         "{:?}",
@@ -171,6 +179,177 @@ fn ctrl_c_stops_a_wait() {
     host.set_read_timeout(Some(POLL)).unwrap();
     let e = Board::connect(host, TIMEOUT, Some(&FLAG));
     assert!(matches!(e, Err(HilError::Interrupted)));
+}
+
+/// One fault of the link between the host and the board.
+#[derive(Clone, Copy, Debug)]
+enum Fault {
+    /// The `frame`-th request frame (the hello is 0) loses every byte after its first
+    /// `keep`, its delimiter with them: the board is left holding the start of a frame.
+    CutRequest { frame: usize, keep: usize },
+    /// The `frame`-th request frame has byte `at` flipped: the board answers `BadCrc`.
+    FlipRequest { frame: usize, at: usize },
+    /// The `frame`-th reply frame (the hello's is 0) never arrives.
+    DropReply { frame: usize },
+}
+
+/// The host's end of a link with one [`Fault`] on it.
+struct Faulty {
+    inner: UnixStream,
+    fault: Fault,
+    /// Request frames written so far (writes of more than one byte: a lone delimiter is not
+    /// a request).
+    frames_sent: usize,
+    /// Reply frames read so far (delimiters seen).
+    frames_read: usize,
+}
+
+impl Faulty {
+    fn new(inner: UnixStream, fault: Fault) -> Self {
+        Self {
+            inner,
+            fault,
+            frames_sent: 0,
+            frames_read: 0,
+        }
+    }
+}
+
+impl Write for Faulty {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if buf.len() <= 1 {
+            return self.inner.write(buf);
+        }
+        let frame = self.frames_sent;
+        self.frames_sent += 1;
+        match self.fault {
+            Fault::CutRequest { frame: f, keep } if f == frame => {
+                self.inner.write_all(&buf[..keep.min(buf.len())])?;
+            }
+            Fault::FlipRequest { frame: f, at } if f == frame => {
+                let mut damaged = buf.to_vec();
+                damaged[at] ^= 0x10;
+                self.inner.write_all(&damaged)?;
+            }
+            _ => self.inner.write_all(buf)?,
+        }
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+impl Read for Faulty {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        let Fault::DropReply { frame } = self.fault else {
+            return Ok(n);
+        };
+        let mut kept = 0;
+        for i in 0..n {
+            let b = buf[i];
+            if self.frames_read != frame {
+                buf[kept] = b;
+                kept += 1;
+            }
+            if b == 0 {
+                self.frames_read += 1;
+            }
+        }
+        if kept == 0 && n > 0 {
+            // nothing left of this read: look like a quiet link, not a closed one
+            return Err(ErrorKind::WouldBlock.into());
+        }
+        Ok(kept)
+    }
+}
+
+/// A frame lost or damaged on the link, either way, costs one re-synchronisation and
+/// nothing else: the episodes are still `eval`'s, action for action; the log says what
+/// happened. Without a budget the same fault stops the run with the link's error.
+#[test]
+fn a_frame_lost_or_damaged_on_the_link_is_recovered_by_a_resync() {
+    let weights = shipped("itd3-compact-f32.itd3");
+    let world = WorldConfig::default();
+    let want = evaluate_file(&weights, &world, 3, 7).unwrap();
+    let limits = LinkLimits::new(Duration::from_millis(300));
+    let faults = [
+        (
+            Fault::CutRequest {
+                frame: 5,
+                keep: 700,
+            },
+            true,
+            "did not answer",
+        ),
+        (
+            Fault::FlipRequest { frame: 9, at: 40 },
+            false,
+            "CRC mismatch",
+        ),
+        (Fault::DropReply { frame: 7 }, false, "did not answer"),
+        (
+            Fault::CutRequest { frame: 0, keep: 3 },
+            true,
+            "did not answer",
+        ),
+    ];
+    for (fault, held, cause) in faults {
+        let (link, thread) = board(weights.clone());
+        let mut b = Board::connect(Faulty::new(link, fault), limits, None).unwrap();
+        let r = run_episodes(&mut b, &weights, &world, 3, 7, Input::Scan).unwrap();
+        assert_eq!(r.eval, want, "{fault:?}");
+        assert_eq!(r.mismatches, 0, "{fault:?}");
+        assert_eq!(r.resyncs.len(), 1, "{fault:?}: {:?}", r.resyncs);
+        let resync = &r.resyncs[0];
+        assert_eq!(resync.held_partial_frame, held, "{fault:?}");
+        assert!(resync.cause.contains(cause), "{fault:?}: {}", resync.cause);
+        let frame = match fault {
+            Fault::CutRequest { frame, .. }
+            | Fault::FlipRequest { frame, .. }
+            | Fault::DropReply { frame } => frame as u32,
+        };
+        assert_eq!(resync.seq, frame, "{fault:?}");
+        drop(b);
+        thread.join().unwrap();
+
+        let (link, _thread) = board(weights.clone());
+        let e = Board::connect(Faulty::new(link, fault), no_resyncs(limits.timeout), None)
+            .and_then(|mut b| run_episodes(&mut b, &weights, &world, 3, 7, Input::Scan));
+        assert!(
+            e.as_ref().is_err_and(HilError::is_link_fault),
+            "{fault:?}: {e:?}"
+        );
+    }
+}
+
+/// A board that stops answering for good uses up the budget and the run stops with a
+/// time-out, in bounded time.
+#[test]
+fn a_board_gone_silent_stops_the_run_after_its_resyncs() {
+    let (host, mut device) = UnixStream::pair().unwrap();
+    host.set_read_timeout(Some(POLL)).unwrap();
+    let limits = LinkLimits {
+        timeout: Duration::from_millis(100),
+        resyncs: 2,
+    };
+    let start = Instant::now();
+    let e = Board::connect(host, limits, None);
+    assert!(matches!(e, Err(HilError::Timeout(_))), "{:?}", e.err());
+    // the first hello and two more, each after a flush of at most a time-out
+    assert!(
+        start.elapsed() < Duration::from_secs(2),
+        "{:?}",
+        start.elapsed()
+    );
+    let mut sent = vec![0u8; 4096];
+    device.set_read_timeout(Some(POLL)).unwrap();
+    let n = device.read(&mut sent).unwrap();
+    let delimiters = sent[..n].iter().filter(|&&b| b == 0).count();
+    // the opening flush, three hellos and two flushing delimiters
+    assert_eq!(delimiters, 6, "{:?}", &sent[..n]);
 }
 
 #[test]
