@@ -243,7 +243,9 @@ impl<L: Link> Board<L> {
         let mut left = self.resyncs;
         loop {
             let seq = self.line.seq;
-            let mut fault = match self.line.request(msg, false) {
+            // a request sent again skips late replies to its lost predecessors
+            let retried = left < self.resyncs;
+            let mut fault = match self.line.request(msg, retried) {
                 Ok(reply) => return Ok((reply, start.elapsed())),
                 Err(e) if e.is_link_fault() && left > 0 => e,
                 Err(e) => return Err(e),
