@@ -171,7 +171,8 @@ struct Line<L: Link> {
 pub struct Board<L: Link> {
     line: Line<L>,
     info: BoardInfo,
-    resyncs: u32,
+    /// Re-synchronisations one request may take.
+    resync_budget: u32,
     log: Vec<Resync>,
 }
 
@@ -201,12 +202,7 @@ impl<L: Link> Board<L> {
             match line.hello() {
                 Ok(info) => break info,
                 Err(e) if e.is_link_fault() && (log.len() as u32) < limits.resyncs => {
-                    let held_partial_frame = line.flush()?;
-                    log.push(Resync {
-                        seq,
-                        cause: e.to_string(),
-                        held_partial_frame,
-                    });
+                    log.push(line.flush_after(seq, &e)?);
                 }
                 Err(e) => return Err(e),
             }
@@ -214,7 +210,7 @@ impl<L: Link> Board<L> {
         Ok(Self {
             line,
             info,
-            resyncs: limits.resyncs,
+            resync_budget: limits.resyncs,
             log,
         })
     }
@@ -240,11 +236,11 @@ impl<L: Link> Board<L> {
     /// a request answered twice is answered the same way.
     pub fn request(&mut self, msg: &Message) -> Result<(Message, Duration), HilError> {
         let start = Instant::now();
-        let mut left = self.resyncs;
+        let mut left = self.resync_budget;
         loop {
             let seq = self.line.seq;
             // a request sent again skips late replies to its lost predecessors
-            let retried = left < self.resyncs;
+            let retried = left < self.resync_budget;
             let mut fault = match self.line.request(msg, retried) {
                 Ok(reply) => return Ok((reply, start.elapsed())),
                 Err(e) if e.is_link_fault() && left > 0 => e,
@@ -263,12 +259,8 @@ impl<L: Link> Board<L> {
 
     /// Flushes the link and opens a new session after `fault` lost request `seq`.
     fn resync(&mut self, seq: u32, fault: &HilError) -> Result<(), HilError> {
-        let held_partial_frame = self.line.flush()?;
-        self.log.push(Resync {
-            seq,
-            cause: fault.to_string(),
-            held_partial_frame,
-        });
+        let resync = self.line.flush_after(seq, fault)?;
+        self.log.push(resync);
         let info = self.line.hello()?;
         if info != self.info {
             return Err(HilError::Mismatch(format!(
@@ -357,21 +349,23 @@ impl<L: Link> Line<L> {
         let deadline = Instant::now() + self.timeout;
         self.link.write_all(&self.frame[..n])?;
         self.link.flush()?;
-        loop {
+        let (got, reply) = loop {
             let (got, reply) = self.receive(deadline)?;
-            return match reply {
-                _ if skip_stale && got != seq => continue,
-                Message::Error { code, detail } => Err(HilError::Refused {
-                    seq: got,
-                    code,
-                    detail,
-                }),
-                reply if got == seq => Ok(reply),
-                reply => Err(HilError::Protocol {
-                    sent: seq,
-                    got: format!("frame {got}: {reply:?}"),
-                }),
-            };
+            if got == seq || !skip_stale {
+                break (got, reply);
+            }
+        };
+        match reply {
+            Message::Error { code, detail } => Err(HilError::Refused {
+                seq: got,
+                code,
+                detail,
+            }),
+            reply if got == seq => Ok(reply),
+            reply => Err(HilError::Protocol {
+                sent: seq,
+                got: format!("frame {got}: {reply:?}"),
+            }),
         }
     }
 
@@ -390,10 +384,11 @@ impl<L: Link> Line<L> {
         }
     }
 
-    /// Ends whatever part of a frame either side holds and drains the link (until it has
-    /// been quiet for [`DRAIN_QUIET`], or for at most the time-out). Returns whether the
-    /// board answered with an error frame, i.e. held the start of a request.
-    fn flush(&mut self) -> Result<bool, HilError> {
+    /// After `fault` lost request `seq`: ends whatever part of a frame either side holds and
+    /// drains the link (until it has been quiet for [`DRAIN_QUIET`], or for at most the
+    /// time-out). The record says whether the board answered with an error frame, i.e. held
+    /// the start of a request.
+    fn flush_after(&mut self, seq: u32, fault: &HilError) -> Result<Resync, HilError> {
         self.link.write_all(&[0])?;
         self.link.flush()?;
         let start = Instant::now();
@@ -408,7 +403,11 @@ impl<L: Link> Line<L> {
         }
         // a reply cut short stays in the host's reader until a delimiter ends it
         let _ = self.reader.push(0);
-        Ok(held)
+        Ok(Resync {
+            seq,
+            cause: fault.to_string(),
+            held_partial_frame: held,
+        })
     }
 
     /// The next complete frame from the board, before `deadline`.

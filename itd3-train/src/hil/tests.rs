@@ -325,6 +325,47 @@ fn a_frame_lost_or_damaged_on_the_link_is_recovered_by_a_resync() {
     }
 }
 
+/// A board that comes back from a lost frame running another weight file (it was reflashed,
+/// or another board answers) is refused, not driven on.
+#[test]
+fn a_board_whose_report_changed_across_a_resync_is_refused() {
+    let weights = shipped("itd3-compact-f32.itd3");
+    let other: &'static [u8] = Box::leak(shipped("itd3-compact-int8.itd3").into_boxed_slice());
+    let (host, mut device) = UnixStream::pair().unwrap();
+    host.set_read_timeout(Some(POLL)).unwrap();
+    // the f32 board answers six frames (the hello and requests 1–5), then the int8 one
+    let thread = std::thread::spawn(move || {
+        let first: &'static [u8] = Box::leak(shipped("itd3-compact-f32.itd3").into_boxed_slice());
+        let mut server = Server::<{ itd3_embedded::scratch_floats(&LARGEST) }>::new(first);
+        let (mut replies, mut reply, mut buf) =
+            (0, [0u8; itd3_core::wire::MAX_REPLY_FRAME], [0u8; 512]);
+        while let Ok(n) = device.read(&mut buf) {
+            if n == 0 {
+                break;
+            }
+            for &b in &buf[..n] {
+                let k = server.push(b, &mut NoCycleCounter, &mut reply);
+                if k > 0 {
+                    replies += 1;
+                    if replies == 6 {
+                        server = Server::new(other);
+                    }
+                    if device.write_all(&reply[..k]).is_err() {
+                        return;
+                    }
+                }
+            }
+        }
+    });
+    let link = Faulty::new(host, Fault::DropReply { frame: 5 });
+    let mut b = Board::connect(link, LinkLimits::new(Duration::from_millis(300)), None).unwrap();
+    let e = run_episodes(&mut b, &weights, &WorldConfig::default(), 3, 7, Input::Scan);
+    assert!(matches!(e, Err(HilError::Mismatch(_))), "{e:?}");
+    assert_eq!(b.resyncs().len(), 1);
+    drop(b);
+    thread.join().unwrap();
+}
+
 /// A board that stops answering for good uses up the budget and the run stops with a
 /// time-out, in bounded time.
 #[test]

@@ -60,8 +60,8 @@ pub const MAX_TRAINING_EPISODE_STEPS: usize = 100_000;
 pub const MAX_N_STEP: usize = 500;
 
 /// Candidate actions of the action search unless a run says otherwise: 8 (ours; the paper's
-/// actor loss has none, `--action-search 0`). Measured in the README: with ITD3 it collides
-/// less in every room and succeeds far more often in `office` and `corridors`
+/// actor loss has none, `--action-search 0`). Measured in the README over three seeds of the
+/// default command: success higher in eight of nine rooms, inside the seeds' spread
 /// (docs/design.md §3).
 pub const DEFAULT_ACTION_SEARCH: usize = 8;
 
