@@ -262,6 +262,49 @@ impl ObsSpec {
         self.beams + 3
     }
 
+    /// Where feature `j` of the left-right mirror image of an observation comes from: the
+    /// index of the original feature and the sign to take it with. Reflecting the world in
+    /// the robot's heading turns a bearing θ into −θ, so bin `i` reads bin `(beams − i) mod
+    /// beams`, and the goal bearing's sine, the previous angular action and the angular
+    /// action's trace change sign; every other feature (and any index past [`Self::obs_dim`])
+    /// is its own image. A trainer uses it to augment experience with the mirrored world
+    /// (docs/design.md §3); applied twice it is the identity.
+    pub const fn mirror_source(&self, j: usize) -> (usize, f32) {
+        let b = self.beams;
+        if j < b {
+            ((b - j) % b, 1.0)
+        } else if j == b + 2
+            || j == b + 4
+            || (j == b + EXTRA_FEATURES + 1 && self.memory.features() > 0)
+        {
+            (j, -1.0)
+        } else {
+            (j, 1.0)
+        }
+    }
+
+    /// Rewrites `obs` (exactly [`Self::obs_dim`] floats) as its left-right mirror image
+    /// ([`Self::mirror_source`]).
+    pub fn mirror(&self, obs: &mut [f32]) -> Result<(), ObsError> {
+        if obs.len() != self.obs_dim() {
+            return Err(ObsError::OutputLength {
+                expected: self.obs_dim(),
+                found: obs.len(),
+            });
+        }
+        // the bins swap in pairs; the signed features change in place
+        for i in 1..self.beams.div_ceil(2) {
+            obs.swap(i, self.beams - i);
+        }
+        for j in self.beams..obs.len() {
+            let (_, sign) = self.mirror_source(j);
+            if let Some(v) = obs.get_mut(j) {
+                *v *= sign;
+            }
+        }
+        Ok(())
+    }
+
     /// Bearing (rad, robot frame) of bin `i`'s centre.
     pub fn bin_bearing(&self, i: usize) -> f32 {
         i as f32 * (TAU / self.beams as f32)
@@ -419,6 +462,47 @@ mod tests {
             bounds: ActionBounds::PAPER,
             memory: Memory::None,
         }
+    }
+
+    #[test]
+    fn the_mirror_of_an_observation_is_the_observation_of_the_mirrored_scene() {
+        // A 360-return scan, a goal and a history of actions, and the same reflected in the
+        // robot's heading: ray k reads what ray −k read, the goal and every turn change side.
+        let spec = ObsSpec {
+            memory: Memory::TRACES,
+            ..ObsSpec::DEFAULT
+        };
+        let ranges: [f32; 360] = core::array::from_fn(|k| 0.3 + (k * 37 % 101) as f32 * 0.03);
+        let mirrored: [f32; 360] = core::array::from_fn(|k| ranges[(360 - k) % 360]);
+        let scan = |r| LidarScan {
+            ranges: r,
+            angle_min: 0.0,
+            angle_increment: core::f32::consts::TAU / 360.0,
+        };
+        let (goal, goal_m) = (Vector2::new(2.0, 1.5), Vector2::new(2.0, -1.5));
+        let (mut h, mut h_m) = (History::NEW, History::NEW);
+        for (k, a) in [[0.3, 0.8], [-0.2, -0.4], [0.9, 0.1]].iter().enumerate() {
+            let g = Vector2::new(2.0 + k as f32, 1.5 - k as f32);
+            h.record(&spec, g, *a);
+            h_m.record(&spec, Vector2::new(g.x, -g.y), [a[0], -a[1]]);
+        }
+        let mut obs = [0.0; 32];
+        let mut obs_m = [0.0; 32];
+        spec.observe_relative(&scan(&ranges), goal, &h, &mut obs)
+            .unwrap();
+        spec.observe_relative(&scan(&mirrored), goal_m, &h_m, &mut obs_m)
+            .unwrap();
+        assert_ne!(obs, obs_m);
+        let original = obs;
+        spec.mirror(&mut obs).unwrap();
+        assert_eq!(obs, obs_m);
+        for (j, v) in obs.iter().enumerate() {
+            let (src, sign) = spec.mirror_source(j);
+            assert_eq!(*v, sign * original[src], "feature {j}");
+        }
+        spec.mirror(&mut obs).unwrap();
+        assert_eq!(obs, original, "a mirror applied twice is the identity");
+        assert!(spec.mirror(&mut obs[..31]).is_err());
     }
 
     #[test]

@@ -27,8 +27,8 @@ use crate::run::{
     create_run_dir, evaluate_file, export_both, io, obs_dim, read_checkpoint, read_config,
     read_metrics, world_for_weights, write_checkpoint, write_config, write_metrics, Algo, AnyAgent,
     BestPolicy, Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy,
-    DEFAULT_ACTION_SEARCH, DEFAULT_EXPLORATION_NOISE, DEFAULT_GENERATED_SHARE, DEFAULT_N_STEP,
-    DEFAULT_PROGRESS_METRIC, DEFAULT_VALUE_CLIP_EVERY,
+    DEFAULT_ACTION_SEARCH, DEFAULT_EXPLORATION_NOISE, DEFAULT_GENERATED_SHARE, DEFAULT_MIRROR,
+    DEFAULT_N_STEP, DEFAULT_PROGRESS_METRIC, DEFAULT_VALUE_CLIP_EVERY,
 };
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -239,6 +239,11 @@ struct TrainArgs {
     /// and a target that bootstraps `n` steps on; 1 is the paper's one-step target.
     #[arg(long, default_value_t = DEFAULT_N_STEP, value_parser = n_step)]
     n_step: usize,
+    /// Learn from each sampled transition's mirror image too (ours): half of every batch is
+    /// reflected left for right (the scan's bins, the goal's side, every turn), as if it had
+    /// happened in the mirrored room; `--mirror false` is the paper's sampling.
+    #[arg(long, default_value_t = DEFAULT_MIRROR, action = clap::ArgAction::Set)]
+    mirror: bool,
     /// Steps before a training or validation episode is cut short, an option of ours (a long
     /// way round gets finished in training; the README measures 1,000); test episodes keep the
     /// world's own `episode.max_steps`. 0, the default, keeps the world's limit for training
@@ -400,6 +405,10 @@ struct CompareArgs {
     /// the default).
     #[arg(long, default_value_t = DEFAULT_N_STEP, value_parser = n_step)]
     n_step: usize,
+    /// Learn from mirror images in every run (as `train --mirror`; false for the runs trained
+    /// before it was the default).
+    #[arg(long, default_value_t = DEFAULT_MIRROR, action = clap::ArgAction::Set)]
+    mirror: bool,
     /// Training and validation episode length of every run (as `train
     /// --training-episode-steps`; 0, the default, is the world's own).
     #[arg(long, default_value_t = 0, value_parser = episode_steps)]
@@ -552,6 +561,7 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     cfg.agent.td3.action_search = args.action_search;
     cfg.agent.td3.privileged_critic = args.privileged_critic;
     cfg.train.n_step = args.n_step;
+    cfg.train.mirror = args.mirror;
     cfg.training_episode_steps =
         (args.training_episode_steps != 0).then_some(args.training_episode_steps);
     if args.memory {
@@ -1137,6 +1147,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         action_search: args.action_search,
         privileged_critic: args.privileged_critic,
         n_step: args.n_step,
+        mirror: args.mirror,
         training_episode_steps: args.training_episode_steps,
         memory: args.memory,
         out: Some(out.clone()),
@@ -1538,6 +1549,28 @@ mod tests {
         c.train.n_step = 0;
         let e = c.validate().unwrap_err().to_string();
         assert!(e.contains("train.n_step"), "{e}");
+    }
+
+    /// The mirror is on by default, `--mirror false` turns it off, and a configuration
+    /// written before it existed reads as without it (so older runs rerun as they were).
+    #[test]
+    fn mirror_is_on_by_default_and_off_for_older_files() {
+        let parse = |cmd: &[&str]| match Cli::try_parse_from(cmd).expect("parses").command {
+            Some(Command::Train(t)) => run_config(&t).unwrap(),
+            _ => panic!("not a train command"),
+        };
+        assert!(parse(&["itd3-train", "train"]).train.mirror);
+        assert!(
+            !parse(&["itd3-train", "train", "--mirror", "false"])
+                .train
+                .mirror
+        );
+        assert!(Cli::try_parse_from(["itd3-train", "train", "--mirror", "maybe"]).is_err());
+        let text = toml::to_string(&parse(&["itd3-train", "train"])).unwrap();
+        let older = text.replace("mirror = true\n", "");
+        assert_ne!(older, text);
+        let cfg: RunConfig = toml::from_str(&older).unwrap();
+        assert!(!cfg.train.mirror);
     }
 
     /// `--privileged-critic` reaches the run's configuration, and a run with it is labelled

@@ -53,4 +53,20 @@ pub trait Env {
     fn save_episode(&self) -> Vec<u8>;
     /// Continues the episode [`Env::save_episode`] saved; writes its current observation.
     fn load_episode(&mut self, bytes: &[u8], obs: &mut [f32]) -> Result<(), String>;
+    /// The environment's mirror symmetry, if it has one: how a state and an action read in its
+    /// mirror image, which earns the same reward and ends the same way (docs/design.md §3).
+    fn mirror(&self) -> Option<Mirror> {
+        None
+    }
+}
+
+/// A mirror symmetry of an environment, as signed permutations of the state's and the
+/// action's features: feature `j` of the image is `sign * x[source]` with `(source, sign) =
+/// obs[j]` (or `act[j]`). A trainer that stores a transition may also learn from its image.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mirror {
+    /// `(source, sign)` of each state feature.
+    pub obs: Vec<(usize, f32)>,
+    /// `(source, sign)` of each action feature.
+    pub act: Vec<(usize, f32)>,
 }

@@ -5,7 +5,7 @@ use std::f32::consts::PI;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-use crate::env::{Env, Outcome, Step};
+use crate::env::{Env, Mirror, Outcome, Step};
 
 const MAX_SPEED: f32 = 8.0;
 const MAX_TORQUE: f32 = 2.0;
@@ -65,6 +65,14 @@ impl Env for Pendulum {
         Ok(())
     }
 
+    /// θ → −θ: the swing is the same on the other side with the torque reversed.
+    fn mirror(&self) -> Option<Mirror> {
+        Some(Mirror {
+            obs: vec![(0, 1.0), (1, -1.0), (2, -1.0)],
+            act: vec![(0, -1.0)],
+        })
+    }
+
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {
         let u = itd3_core::action::clamp_unit(action[0]) * MAX_TORQUE;
         let (th, thdot) = (self.theta, self.theta_dot);
@@ -107,5 +115,30 @@ mod tests {
         }
         let last = p.step(&[0.0], &mut obs);
         assert!(last.truncated && !last.terminated);
+    }
+
+    #[test]
+    fn the_mirrored_swing_earns_the_same_reward() {
+        let mirror = Pendulum::default().mirror().unwrap();
+        let image = |x: &[f32], map: &[(usize, f32)]| -> Vec<f32> {
+            map.iter().map(|&(src, sign)| sign * x[src]).collect()
+        };
+        let (mut a, mut b) = (Pendulum::default(), Pendulum::default());
+        let (mut oa, mut ob) = ([0.0; 3], [0.0; 3]);
+        a.reset(3, &mut oa);
+        (b.theta, b.theta_dot) = (-a.theta, -a.theta_dot);
+        b.observe(&mut ob);
+        for u in [0.7, -0.2, 0.4] {
+            assert_eq!(image(&oa, &mirror.obs), ob.to_vec());
+            let act = [u];
+            let (sa, sb) = (
+                a.step(&act, &mut oa),
+                b.step(&image(&act, &mirror.act), &mut ob),
+            );
+            assert!((sa.reward - sb.reward).abs() < 1e-5);
+        }
+        for (x, y) in image(&oa, &mirror.obs).iter().zip(ob) {
+            assert!((x - y).abs() < 1e-5);
+        }
     }
 }

@@ -1,6 +1,8 @@
 //! The replay buffer: a ring of transitions, sampled uniformly into column-major batches.
 
 use rand::Rng;
+
+use crate::env::Mirror;
 use serde::{Deserialize, Serialize};
 
 /// A ring buffer of `(s, a, r, s', terminal, horizon)` transitions, stored row by row, and,
@@ -122,6 +124,40 @@ impl Batch {
         dst.step_obs
             .resize(self.step_obs.len() / rows.max(1) * part, 0.0);
         copy(&self.step_obs, &mut dst.step_obs);
+    }
+}
+
+impl Batch {
+    /// Rewrites rows `rows` as their images under `mirror` (states, actions, next states and
+    /// one-step states; rewards, flags and horizons are the image's too). Feature `j` of the
+    /// image is `sign * x[source]`, so each column is read from its source column.
+    ///
+    /// # Panics
+    /// If `mirror` does not have one entry per state and action feature of the batch, or
+    /// `rows` reaches past the batch: a mirror built for another environment.
+    pub fn mirror_rows(&mut self, rows: std::ops::Range<usize>, mirror: &Mirror) {
+        let total = self.rows;
+        let flip = |x: &mut [f32], map: &[(usize, f32)]| {
+            if x.is_empty() {
+                return;
+            }
+            assert_eq!(x.len(), map.len() * total, "a mirror of another width");
+            let original: Vec<f32> = rows
+                .clone()
+                .flat_map(|b| (0..map.len()).map(move |j| (j, b)))
+                .map(|(j, b)| x[j * total + b])
+                .collect();
+            let width = map.len();
+            for (k, b) in rows.clone().enumerate() {
+                for (j, &(src, sign)) in map.iter().enumerate() {
+                    x[j * total + b] = sign * original[k * width + src];
+                }
+            }
+        };
+        flip(&mut self.obs, &mirror.obs);
+        flip(&mut self.next_obs, &mirror.obs);
+        flip(&mut self.step_obs, &mirror.obs);
+        flip(&mut self.act, &mirror.act);
     }
 }
 
@@ -283,6 +319,44 @@ mod tests {
         let mut rews = rb.rew.clone();
         rews.sort_by(f32::total_cmp);
         assert_eq!(rews, vec![2.0, 3.0, 4.0]);
+    }
+
+    #[test]
+    fn mirroring_rows_rewrites_only_them_and_twice_restores_them() {
+        let mirror = Mirror {
+            obs: vec![(2, 1.0), (1, -1.0), (0, 1.0)],
+            act: vec![(0, 1.0), (1, -1.0)],
+        };
+        let mut batch = Batch::new(8, 3, 2);
+        filled(true).sample(&mut StdRng::seed_from_u64(1), &mut batch);
+        let before = batch.clone();
+        batch.mirror_rows(4..8, &mirror);
+        for b in 0..8 {
+            let row = |x: &[f32], j: usize| x[j * 8 + b];
+            let mirrored = b >= 4;
+            for x in [
+                (&batch.obs, &before.obs),
+                (&batch.next_obs, &before.next_obs),
+                (&batch.step_obs, &before.step_obs),
+            ] {
+                let expect = if mirrored {
+                    [row(x.1, 2), -row(x.1, 1), row(x.1, 0)]
+                } else {
+                    [row(x.1, 0), row(x.1, 1), row(x.1, 2)]
+                };
+                assert_eq!([row(x.0, 0), row(x.0, 1), row(x.0, 2)], expect, "row {b}");
+            }
+            let sign = if mirrored { -1.0 } else { 1.0 };
+            assert_eq!(row(&batch.act, 0), row(&before.act, 0));
+            assert_eq!(row(&batch.act, 1), sign * row(&before.act, 1));
+        }
+        assert_eq!(
+            (&batch.rew, &batch.terminal),
+            (&before.rew, &before.terminal)
+        );
+        batch.mirror_rows(4..8, &mirror);
+        assert_eq!(batch.obs, before.obs);
+        assert_eq!(batch.act, before.act);
     }
 
     /// A buffer of 50 transitions whose every value is derived from its index `v`, with the

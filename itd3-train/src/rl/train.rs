@@ -14,7 +14,7 @@ use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-use crate::env::{Env, Outcome};
+use crate::env::{Env, Mirror, Outcome};
 use crate::rl::agent::{Agent, UpdateStats};
 use crate::rl::eval::{evaluate, EvalReport};
 use crate::rl::replay::{Batch, ReplayBuffer, Transition};
@@ -48,6 +48,12 @@ pub struct TrainConfig {
     /// the paper's one-step target.
     #[serde(default = "one_step")]
     pub n_step: usize,
+    /// Learn from mirror images too (ours; docs/design.md §3): the second half of every
+    /// sampled batch is replaced by its image under the environment's mirror symmetry
+    /// ([`Env::mirror`]), as if those transitions had happened in the mirrored room. False
+    /// (for files written before it) is the paper's sampling.
+    #[serde(default)]
+    pub mirror: bool,
 }
 
 /// The default of [`TrainConfig::n_step`].
@@ -66,6 +72,7 @@ impl Default for TrainConfig {
             eval_episodes: 50,
             seed: 0,
             n_step: 1,
+            mirror: false,
         }
     }
 }
@@ -207,6 +214,8 @@ pub struct Trainer<A, E> {
     started: Instant,
     /// The episode's latest steps, oldest first, until their n-step transitions are complete.
     pending: VecDeque<PendingStep>,
+    /// The environment's mirror symmetry when `cfg.mirror` asks for it.
+    mirror: Option<Mirror>,
 }
 
 impl<A: Agent, E: Env + Clone> Trainer<A, E> {
@@ -235,6 +244,7 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
             }
         });
         let batch = Batch::new(agent.batch_size(), n, m);
+        let mirror = if cfg.mirror { env.mirror() } else { None };
         let mut t = Self {
             cfg,
             eval_env: env.clone(),
@@ -247,6 +257,7 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
             batch,
             started: Instant::now(),
             pending: VecDeque::new(),
+            mirror,
             state,
         };
         // A resumed run continues the episode in progress at its checkpoint, exactly, with its
@@ -359,6 +370,10 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
             let mut sampler =
                 StdRng::seed_from_u64(seeds::stream(cfg.seed, Stream::Replay, step as u64));
             self.replay.sample(&mut sampler, &mut self.batch);
+            if let Some(mirror) = &self.mirror {
+                let rows = self.batch.rows;
+                self.batch.mirror_rows(rows / 2..rows, mirror);
+            }
             let stats = self.agent.update(&self.batch);
             self.state.window.add(&stats);
         }

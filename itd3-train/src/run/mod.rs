@@ -65,6 +65,10 @@ pub const MAX_N_STEP: usize = 500;
 /// (docs/design.md §3).
 pub const DEFAULT_ACTION_SEARCH: usize = 8;
 
+/// Whether runs learn from mirror images of their transitions unless they say otherwise
+/// (`train.mirror`, ours; docs/design.md §3; the README measures it).
+pub const DEFAULT_MIRROR: bool = true;
+
 /// Most candidate actions the action search may compare (`agent.td3.action_search`).
 pub const MAX_ACTION_SEARCH: usize = 1024;
 
@@ -169,6 +173,7 @@ impl RunConfig {
         agent.td3.action_search = DEFAULT_ACTION_SEARCH;
         let train = TrainConfig {
             n_step: DEFAULT_N_STEP,
+            mirror: DEFAULT_MIRROR,
             ..TrainConfig::default()
         };
         match algo {

@@ -25,7 +25,7 @@ use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::env::{Env, Outcome, Step};
+use crate::env::{Env, Mirror, Outcome, Step};
 
 /// Extra gap (m) between the robot's body and anything at its start pose.
 const START_CLEARANCE: f32 = 0.25;
@@ -546,6 +546,21 @@ impl Env for NavWorld {
         self.steps = s.steps;
         self.observe(obs);
         Ok(())
+    }
+
+    /// The reflection in the robot's heading (`ObsSpec::mirror_source`): a room and its
+    /// mirror image are equally likely rooms, and the robot turns the other way in it. The
+    /// privileged tail's direction changes side too; the angular action changes sign.
+    fn mirror(&self) -> Option<Mirror> {
+        let n = self.obs_spec.obs_dim();
+        let mut obs: Vec<_> = (0..n).map(|j| self.obs_spec.mirror_source(j)).collect();
+        if self.privileged {
+            obs.extend([(n, 1.0), (n + 1, 1.0), (n + 2, -1.0)]);
+        }
+        Some(Mirror {
+            obs,
+            act: vec![(0, 1.0), (1, -1.0)],
+        })
     }
 
     fn step(&mut self, action: &[f32], obs: &mut [f32]) -> Step {

@@ -1,4 +1,5 @@
 use super::*;
+use crate::rl::replay::Batch;
 use std::f32::consts::FRAC_PI_2;
 use std::path::PathBuf;
 
@@ -761,4 +762,69 @@ fn a_clearance_cost_makes_the_doorways_edge_farther_than_its_middle() {
     // the plain path barely minds the 0.45 m offset; the costed one pays for it
     assert!((plain[1] - plain[0]).abs() < 0.1, "{plain:?}");
     assert!(wide[1] - wide[0] > 0.2, "{wide:?}");
+}
+
+/// A scene and its reflection in the line y = 5 (a wall, a post, the robot's pose and goal, and
+/// the turns of three steps): the mirror of every observation, privileged tail and traces
+/// included, is the mirrored scene's, and so is every reward.
+#[test]
+fn the_mirror_of_a_transition_is_the_transition_in_the_mirrored_room() {
+    let reflect = |p: Point2<f32>| Point2::new(p.x, 10.0 - p.y);
+    let room = |flip: bool| {
+        let mut c = empty_room();
+        let f = |p: Point2<f32>| if flip { reflect(p) } else { p };
+        c.walls = vec![Segment {
+            from: f(Point2::new(2.0, 3.0)),
+            to: f(Point2::new(6.0, 3.5)),
+        }];
+        c.sensor.memory = Some(config::MemoryConfig::TRACES);
+        c.reward.progress_metric = ProgressMetric::Straight;
+        let mut w = NavWorld::new(c).unwrap().with_privileged(true);
+        let mut obs = buf(&w);
+        let heading = if flip { -0.3 } else { 0.3 };
+        w.set_scene(
+            Pose2::new(5.0, 5.0, heading),
+            f(Point2::new(8.0, 2.0)),
+            &mut obs,
+        );
+        w.set_obstacles(&[Circle {
+            center: f(Point2::new(6.0, 4.2)),
+            radius: 0.3,
+        }]);
+        w
+    };
+    let (mut a, mut b) = (room(false), room(true));
+    let mirror = a.mirror().expect("the world has a mirror");
+    assert_eq!(mirror.obs.len(), a.obs_dim());
+    let (mut oa, mut ob) = (buf(&a), buf(&b));
+    let mut batch = Batch::new(2, a.obs_dim(), 2);
+    for turn in [0.4, -0.7, 0.9] {
+        let (sa, sb) = (
+            a.step(&[0.2, turn], &mut oa),
+            b.step(&[0.2, -turn], &mut ob),
+        );
+        assert!(
+            (sa.reward - sb.reward).abs() < 1e-5,
+            "{} {}",
+            sa.reward,
+            sb.reward
+        );
+        assert_eq!(sa.outcome, sb.outcome);
+        // row 0 stays, row 1 is mirrored
+        for (j, v) in oa.iter().enumerate() {
+            batch.obs[j * 2] = *v;
+            batch.obs[j * 2 + 1] = *v;
+        }
+        batch.act[2..].copy_from_slice(&[turn, turn]);
+        batch.mirror_rows(1..2, &mirror);
+        for (j, (v, w)) in oa.iter().zip(&ob).enumerate() {
+            assert_eq!(batch.obs[j * 2], *v);
+            assert!(
+                (batch.obs[j * 2 + 1] - w).abs() < 1e-4,
+                "feature {j}: {} against {w}",
+                batch.obs[j * 2 + 1]
+            );
+        }
+        assert_eq!(batch.act[3], -turn);
+    }
 }
