@@ -184,9 +184,11 @@ struct TrainArgs {
     /// Run seed (weights, exploration, training episodes).
     #[arg(long, default_value_t = 0)]
     seed: u64,
-    /// Threads for the updates.
-    #[arg(long, default_value_t = 2, value_parser = count)]
-    threads: usize,
+    /// Threads for the updates; by default the preset's (`PresetName::default_threads`: 1
+    /// for compact, whose products are too small to split, 2 for paper). A run is bit for bit
+    /// reproducible for a given thread count.
+    #[arg(long, value_parser = count)]
+    threads: Option<usize>,
     /// Steps between validation evaluations, metrics rows and checkpoints.
     #[arg(long, default_value_t = 10_000, value_parser = count)]
     eval_every: usize,
@@ -360,9 +362,9 @@ struct CompareArgs {
     /// Validation episodes per evaluation during training (as `train --eval-episodes`).
     #[arg(long, default_value_t = DEFAULT_EVAL_EPISODES, value_parser = count)]
     eval_episodes: usize,
-    /// Threads per run.
-    #[arg(long, default_value_t = 2, value_parser = count)]
-    threads: usize,
+    /// Threads per run; by default the preset's (as `train --threads`).
+    #[arg(long, value_parser = count)]
+    threads: Option<usize>,
     /// Output directory (one run directory per algorithm and seed, plus the comparison).
     #[arg(long, default_value = "runs/compare")]
     out: PathBuf,
@@ -548,7 +550,7 @@ fn percent(x: f64) -> String {
 fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     let world = load_world(&args.world)?;
     let mut cfg = RunConfig::new(args.algo, args.preset, world);
-    cfg.threads = args.threads;
+    cfg.threads = args.threads.unwrap_or(cfg.threads);
     cfg.final_eval_episodes = args.final_episodes;
     cfg.train.total_steps = args.steps;
     cfg.train.seed = args.seed;
@@ -1549,6 +1551,22 @@ mod tests {
         c.train.n_step = 0;
         let e = c.validate().unwrap_err().to_string();
         assert!(e.contains("train.n_step"), "{e}");
+    }
+
+    /// A run updates on its preset's thread count unless `--threads` says otherwise.
+    #[test]
+    fn threads_default_to_the_presets() {
+        let threads = |cmd: &[&str]| match Cli::try_parse_from(cmd).expect("parses").command {
+            Some(Command::Train(t)) => run_config(&t).unwrap().threads,
+            _ => panic!("not a train command"),
+        };
+        assert_eq!(threads(&["itd3-train", "train"]), 1);
+        assert_eq!(threads(&["itd3-train", "train", "--preset", "paper"]), 2);
+        assert_eq!(threads(&["itd3-train", "train", "--threads", "2"]), 2);
+        assert_eq!(
+            threads(&["itd3-train", "train", "--preset", "paper", "--threads", "1"]),
+            1
+        );
     }
 
     /// The mirror is on by default, `--mirror false` turns it off, and a configuration

@@ -155,6 +155,16 @@ impl PresetName {
             PresetName::Compact => Preset::Compact,
         }
     }
+
+    /// Threads a run of this preset updates on unless it says otherwise: at the compact
+    /// widths one thread is as fast as two (the README's Speed table: each product is too
+    /// small to split) and leaves the other core free; the paper widths gain from a second.
+    pub fn default_threads(self) -> usize {
+        match self {
+            PresetName::Paper => 2,
+            PresetName::Compact => 1,
+        }
+    }
 }
 
 impl RunConfig {
@@ -185,7 +195,7 @@ impl RunConfig {
         Self {
             algo,
             preset,
-            threads: 2,
+            threads: preset.default_threads(),
             final_eval_episodes: 1000,
             training_episode_steps: None,
             train,
