@@ -178,7 +178,8 @@ struct TrainArgs {
     /// if omitted.
     #[arg(long)]
     world: Option<PathBuf>,
-    /// Environment steps to train for (the default takes about 24 minutes on 2 idle cores).
+    /// Environment steps to train for (the default command's run took an hour with two other
+    /// runs beside it on 2 cores; the README gives its times).
     #[arg(long, default_value_t = DEFAULT_STEPS, value_parser = count)]
     steps: usize,
     /// Run seed (weights, exploration, training episodes).
