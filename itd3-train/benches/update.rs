@@ -4,7 +4,8 @@
 //! FLOP of matrix products (criterion prints it as elem/s), so the figures read as GFLOP/s;
 //! the `faer_matmul` group measures faer's own f32 product at the shapes the updates use, in
 //! the same run, for the fraction of the machine's peak. Each timing loop runs inside its
-//! rayon pool, as the trainer's loop does.
+//! rayon pool, as the trainer's loop does. `mirror_rows` times the mirror images the loop
+//! writes into half of every batch before an update (`train --mirror`).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use faer::linalg::matmul::matmul;
@@ -129,6 +130,18 @@ fn bench_action_search(c: &mut Criterion) {
     group.finish();
 }
 
+/// Mirroring half of a batch of 256 (the default world's observation, n-step states kept), as
+/// the loop does before every update with `train.mirror`; against the compact update above.
+fn bench_mirror(c: &mut Criterion) {
+    let world = itd3_train::env::world::NavWorld::default_world();
+    let mirror = itd3_train::env::Env::mirror(&world).expect("the world has a mirror");
+    let mut batch = random_batch(BATCH);
+    batch.step_obs = batch.next_obs.clone();
+    c.bench_function("mirror_rows_b256", |b| {
+        b.iter(|| batch.mirror_rows(BATCH / 2..BATCH, &mirror))
+    });
+}
+
 /// A rayon pool of exactly `threads` workers, as the trainer runs.
 fn pool(threads: usize) -> rayon::ThreadPool {
     rayon::ThreadPoolBuilder::new()
@@ -198,5 +211,11 @@ fn bench_faer(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_updates, bench_action_search, bench_faer);
+criterion_group!(
+    benches,
+    bench_updates,
+    bench_action_search,
+    bench_mirror,
+    bench_faer
+);
 criterion_main!(benches);
