@@ -142,15 +142,14 @@ impl Batch {
                 return;
             }
             assert_eq!(x.len(), map.len() * total, "a mirror of another width");
-            let original: Vec<f32> = rows
-                .clone()
-                .flat_map(|b| (0..map.len()).map(move |j| (j, b)))
-                .map(|(j, b)| x[j * total + b])
-                .collect();
-            let width = map.len();
-            for (k, b) in rows.clone().enumerate() {
+            // one row at a time: read it whole, then write its image in place
+            let mut row = vec![0.0; map.len()];
+            for b in rows.clone() {
+                for (j, v) in row.iter_mut().enumerate() {
+                    *v = x[j * total + b];
+                }
                 for (j, &(src, sign)) in map.iter().enumerate() {
-                    x[j * total + b] = sign * original[k * width + src];
+                    x[j * total + b] = sign * row[src];
                 }
             }
         };

@@ -50,8 +50,9 @@ pub struct TrainConfig {
     pub n_step: usize,
     /// Learn from mirror images too (ours; docs/design.md §3): the second half of every
     /// sampled batch is replaced by its image under the environment's mirror symmetry
-    /// ([`Env::mirror`]), as if those transitions had happened in the mirrored room. False
-    /// (for files written before it) is the paper's sampling.
+    /// ([`Env::mirror`]), as if those transitions had happened in the mirrored room; an
+    /// environment without one trains as if this were false. False (for files written before
+    /// it) is the paper's sampling.
     #[serde(default)]
     pub mirror: bool,
 }
