@@ -24,10 +24,10 @@ use crate::rl::seeds::EpisodeSet;
 use crate::rl::train::{LoopState, MetricsRow, Trainer};
 use crate::run::export::weight_file;
 use crate::run::{
-    create_run_dir, evaluate_file, export_both, io, read_checkpoint, read_config, read_metrics,
-    world_for_weights, write_checkpoint, write_config, write_metrics, Algo, AnyAgent, BestPolicy,
-    Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy, DEFAULT_ACTION_SEARCH,
-    DEFAULT_EXPLORATION_NOISE, DEFAULT_GENERATED_SHARE, DEFAULT_HANDEDNESS, DEFAULT_MIRROR,
+    create_run_dir, evaluate_file, export_both, io, obs_dim, read_checkpoint, read_config,
+    read_metrics, world_for_weights, write_checkpoint, write_config, write_metrics, Algo, AnyAgent,
+    BestPolicy, Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy,
+    DEFAULT_ACTION_SEARCH, DEFAULT_EXPLORATION_NOISE, DEFAULT_GENERATED_SHARE, DEFAULT_MIRROR,
     DEFAULT_N_STEP, DEFAULT_PROGRESS_METRIC, DEFAULT_VALUE_CLIP_EVERY,
 };
 use clap::{Args, Parser, Subcommand};
@@ -48,8 +48,10 @@ macro_rules! out {
 const DEFAULT_EVAL_EPISODES: usize = 500;
 
 /// Environment steps of a run unless `--steps` says otherwise, for `train` and `compare` alike
-/// (so a comparison's runs are the default command's recipe).
-const DEFAULT_STEPS: usize = 350_000;
+/// (so a comparison's runs are the default command's recipe). With mirror images, 500,000
+/// against 350,000 steps raised success in every room over three seeds (README "Training on
+/// to 500,000 steps"), at 43 % more training time.
+const DEFAULT_STEPS: usize = 500_000;
 
 #[derive(Parser)]
 #[command(
@@ -247,11 +249,6 @@ struct TrainArgs {
     /// happened in the mirrored room; `--mirror false` is the paper's sampling.
     #[arg(long, default_value_t = DEFAULT_MIRROR, action = clap::ArgAction::Set)]
     mirror: bool,
-    /// Give the networks a handedness input (ours): +1 on the robot's own transitions, −1 on
-    /// their mirror images, so that the policy may keep to one side where left and right look
-    /// alike; folded into the weight file's biases, which the robot reads unchanged.
-    #[arg(long, default_value_t = DEFAULT_HANDEDNESS, action = clap::ArgAction::Set)]
-    handedness: bool,
     /// Steps before a training or validation episode is cut short, an option of ours (a long
     /// way round gets finished in training; the README measures 1,000); test episodes keep the
     /// world's own `episode.max_steps`. 0, the default, keeps the world's limit for training
@@ -417,9 +414,6 @@ struct CompareArgs {
     /// before it was the default).
     #[arg(long, default_value_t = DEFAULT_MIRROR, action = clap::ArgAction::Set)]
     mirror: bool,
-    /// Give every run's networks the handedness input (as `train --handedness`).
-    #[arg(long, default_value_t = DEFAULT_HANDEDNESS, action = clap::ArgAction::Set)]
-    handedness: bool,
     /// Training and validation episode length of every run (as `train
     /// --training-episode-steps`; 0, the default, is the world's own).
     #[arg(long, default_value_t = 0, value_parser = episode_steps)]
@@ -573,7 +567,6 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     cfg.agent.td3.privileged_critic = args.privileged_critic;
     cfg.train.n_step = args.n_step;
     cfg.train.mirror = args.mirror;
-    cfg.train.handedness = args.handedness;
     cfg.training_episode_steps =
         (args.training_episode_steps != 0).then_some(args.training_episode_steps);
     if args.memory {
@@ -671,10 +664,9 @@ fn run_training(
     checkpoint: Option<Checkpoint>,
     Output { quiet, snapshots }: Output,
 ) -> Result<EvalReport, RunError> {
-    let world = NavWorld::new(cfg.training_world())?
-        .with_privileged(cfg.agent.td3.privileged_critic)
-        .with_handedness(cfg.train.handedness);
-    let mut agent = AnyAgent::new(cfg, cfg.policy_obs_dim());
+    let world =
+        NavWorld::new(cfg.training_world())?.with_privileged(cfg.agent.td3.privileged_critic);
+    let mut agent = AnyAgent::new(cfg, obs_dim(&cfg.world));
     let (replay, state, mut best) = match checkpoint {
         Some(ck) => {
             agent.restore(ck.agent).map_err(RunError::Run)?;
@@ -742,7 +734,7 @@ fn run_training(
     // export the policy with the best validation result, as it was validated
     let (mut kept, kept_step) = match best {
         Some(b) => {
-            let mut a = AnyAgent::new(cfg, cfg.policy_obs_dim());
+            let mut a = AnyAgent::new(cfg, obs_dim(&cfg.world));
             a.restore(b.agent).map_err(RunError::Run)?;
             (a, b.step)
         }
@@ -1098,7 +1090,7 @@ fn hil(args: HilArgs) -> Result<(), RunError> {
 fn export(args: ExportArgs) -> Result<(), RunError> {
     let dir = RunDir(args.checkpoint.clone());
     let ck = read_checkpoint(&dir.checkpoint())?;
-    let mut agent = AnyAgent::new(&ck.config, ck.config.policy_obs_dim());
+    let mut agent = AnyAgent::new(&ck.config, obs_dim(&ck.config.world));
     agent.restore(ck.agent).map_err(RunError::Run)?;
     agent.swap_deployed();
     let enc = if args.int8 {
@@ -1161,7 +1153,6 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         privileged_critic: args.privileged_critic,
         n_step: args.n_step,
         mirror: args.mirror,
-        handedness: args.handedness,
         training_episode_steps: args.training_episode_steps,
         memory: args.memory,
         out: Some(out.clone()),
@@ -1601,34 +1592,6 @@ mod tests {
         assert_ne!(older, text);
         let cfg: RunConfig = toml::from_str(&older).unwrap();
         assert!(!cfg.train.mirror);
-    }
-
-    /// `--handedness` reaches the run's configuration, the default is
-    /// [`DEFAULT_HANDEDNESS`], and a configuration written before it existed reads as
-    /// without it.
-    #[test]
-    fn handedness_is_passed_on_and_off_for_older_files() {
-        let parse = |cmd: &[&str]| match Cli::try_parse_from(cmd).expect("parses").command {
-            Some(Command::Train(t)) => run_config(&t).unwrap(),
-            _ => panic!("not a train command"),
-        };
-        let default = parse(&["itd3-train", "train"]);
-        assert_eq!(default.train.handedness, DEFAULT_HANDEDNESS);
-        for on in [true, false] {
-            let flag = on.to_string();
-            let cfg = parse(&["itd3-train", "train", "--handedness", &flag]);
-            assert_eq!(cfg.train.handedness, on);
-            assert_eq!(
-                cfg.policy_obs_dim(),
-                cfg.world.obs_spec().obs_dim() + usize::from(on)
-            );
-        }
-        let text =
-            toml::to_string(&parse(&["itd3-train", "train", "--handedness", "true"])).unwrap();
-        let older = text.replace("handedness = true\n", "");
-        assert_ne!(older, text);
-        let cfg: RunConfig = toml::from_str(&older).unwrap();
-        assert!(!cfg.train.handedness);
     }
 
     /// `--privileged-critic` reaches the run's configuration, and a run with it is labelled

@@ -55,14 +55,6 @@ pub struct TrainConfig {
     /// it) is the paper's sampling.
     #[serde(default)]
     pub mirror: bool,
-    /// A handedness input (ours; docs/design.md §3): the networks read one input more, `+1`
-    /// on the robot's own transitions and `−1` on their mirror images, so that a policy
-    /// learnt from both can still keep to one side where a symmetric situation gives it no
-    /// reason to choose (the goal straight behind a wall). The exported policy is the `+1`
-    /// one, the input folded into its first layers' biases: the weight file and the robot's
-    /// side are unchanged. False (for files written before it) reads no such input.
-    #[serde(default)]
-    pub handedness: bool,
 }
 
 /// The default of [`TrainConfig::n_step`].
@@ -82,7 +74,6 @@ impl Default for TrainConfig {
             seed: 0,
             n_step: 1,
             mirror: false,
-            handedness: false,
         }
     }
 }

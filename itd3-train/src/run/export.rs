@@ -3,7 +3,6 @@
 use itd3_core::weights::{encode, LayerParams, LayerWeights};
 use itd3_core::{Arch, Encoding, ModelSpec, ObsSpec, WeightError, WeightFile};
 
-use crate::env::world::HANDEDNESS;
 use crate::nn::Linear;
 use crate::rl::agent::Policy;
 use crate::rl::itd3::{Itd3, Itd3Config};
@@ -15,8 +14,6 @@ pub trait Exportable {
     fn model_spec(&self) -> ModelSpec;
     /// The inference layers in weight-file order, each with the buffer holding it.
     fn inference_layers(&self) -> Vec<(Linear, &[f32])>;
-    /// Which of [`Exportable::inference_layers`] read the observation (by index).
-    fn observation_layers(&self) -> &'static [usize];
 }
 
 impl Exportable for Td3 {
@@ -39,10 +36,6 @@ impl Exportable for Td3 {
             .map(|l| (*l, self.actor.params.as_slice()))
             .collect()
     }
-
-    fn observation_layers(&self) -> &'static [usize] {
-        &[0]
-    }
 }
 
 impl Exportable for Itd3 {
@@ -60,69 +53,23 @@ impl Exportable for Itd3 {
     fn inference_layers(&self) -> Vec<(Linear, &[f32])> {
         Itd3::inference_layers(self)
     }
-
-    /// The encoder's first layer and the actor's.
-    fn observation_layers(&self) -> &'static [usize] {
-        &[0, 3]
-    }
 }
 
-/// Encodes the agent's policy for `obs` in the given encoding. An agent that reads one input
-/// more than `obs` gives, the handedness input (`TrainConfig::handedness`, docs/design.md
-/// §3), is written with that input at the robot's value [`HANDEDNESS`] folded in: each layer
-/// that reads the observation drops the input's weight column and adds it, times the value,
-/// to its bias. Any other width is [`WeightError::InvalidSpec`].
+/// Encodes the agent's policy for `obs` in the given encoding.
 pub fn weight_file(
     agent: &impl Exportable,
     obs: &ObsSpec,
     encoding: Encoding,
 ) -> Result<Vec<u8>, WeightError> {
-    let mut spec = agent.model_spec();
-    let handed = match spec.obs_dim.checked_sub(obs.obs_dim()) {
-        Some(0) => false,
-        Some(1) => true,
-        _ => return Err(WeightError::InvalidSpec),
-    };
-    spec.obs_dim = obs.obs_dim();
     let layers = agent.inference_layers();
-    let reads_obs = agent.observation_layers();
-    let folded: Vec<Option<(Vec<f32>, Vec<f32>)>> = layers
-        .iter()
-        .enumerate()
-        .map(|(i, (l, p))| {
-            (handed && reads_obs.contains(&i)).then(|| fold_last_input(l, p, HANDEDNESS))
-        })
-        .collect();
     let params: Vec<LayerParams<'_>> = layers
         .iter()
-        .zip(&folded)
-        .map(|((l, p), f)| match f {
-            Some((weight, bias)) => LayerParams { weight, bias },
-            None => LayerParams {
-                weight: l.weight(p),
-                bias: l.bias(p),
-            },
+        .map(|(l, p)| LayerParams {
+            weight: l.weight(p),
+            bias: l.bias(p),
         })
         .collect();
-    encode(&spec, obs, encoding, &params)
-}
-
-/// `layer`'s weights without their last input column, `(out, inp − 1)`, and its bias plus
-/// that column times `value`: the layer as it acts on inputs whose last one is `value`.
-fn fold_last_input(layer: &Linear, p: &[f32], value: f32) -> (Vec<f32>, Vec<f32>) {
-    let inp = layer.inp;
-    let weight = layer
-        .weight(p)
-        .chunks_exact(inp)
-        .flat_map(|row| row[..inp - 1].iter().copied())
-        .collect();
-    let bias = layer
-        .weight(p)
-        .chunks_exact(inp)
-        .zip(layer.bias(p))
-        .map(|(row, &b)| b + row[inp - 1] * value)
-        .collect();
-    (weight, bias)
+    encode(&agent.model_spec(), obs, encoding, &params)
 }
 
 /// The trainer's own networks rebuilt from a weight file (int8 weights dequantised as

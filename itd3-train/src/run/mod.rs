@@ -69,10 +69,6 @@ pub const DEFAULT_ACTION_SEARCH: usize = 8;
 /// (`train.mirror`, ours; docs/design.md §3; the README measures it).
 pub const DEFAULT_MIRROR: bool = true;
 
-/// Whether runs' networks read the handedness input unless they say otherwise
-/// (`train.handedness`, ours; docs/design.md §3; the README measures it).
-pub const DEFAULT_HANDEDNESS: bool = false;
-
 /// Most candidate actions the action search may compare (`agent.td3.action_search`).
 pub const MAX_ACTION_SEARCH: usize = 1024;
 
@@ -188,7 +184,6 @@ impl RunConfig {
         let train = TrainConfig {
             n_step: DEFAULT_N_STEP,
             mirror: DEFAULT_MIRROR,
-            handedness: DEFAULT_HANDEDNESS,
             ..TrainConfig::default()
         };
         match algo {
@@ -382,12 +377,6 @@ impl RunConfig {
         }
     }
 
-    /// Width of the observation the agent's networks read: the world's, and the handedness
-    /// input after it with `train.handedness` (the exported policy reads the world's).
-    pub fn policy_obs_dim(&self) -> usize {
-        self.world.obs_spec().obs_dim() + usize::from(self.train.handedness)
-    }
-
     /// The world training and validation episodes are drawn from: [`Self::world`] with
     /// [`Self::train_generator`]'s rooms mixed in and episodes of
     /// [`Self::training_episode_steps`].
@@ -576,13 +565,6 @@ impl Exportable for AnyAgent {
         match self {
             AnyAgent::Td3(a) => Exportable::inference_layers(a.as_ref()),
             AnyAgent::Itd3(a) => Exportable::inference_layers(a.as_ref()),
-        }
-    }
-
-    fn observation_layers(&self) -> &'static [usize] {
-        match self {
-            AnyAgent::Td3(a) => a.observation_layers(),
-            AnyAgent::Itd3(a) => a.observation_layers(),
         }
     }
 }
@@ -1098,7 +1080,7 @@ mod tests {
     fn a_world_is_binned_as_the_weight_file_reads_it() {
         let mut cfg = tiny_config_for_tests();
         cfg.world.sensor.beams = 48;
-        let agent = AnyAgent::new(&cfg, cfg.policy_obs_dim());
+        let agent = AnyAgent::new(&cfg, obs_dim(&cfg.world));
         let bytes = weight_file(&agent, &cfg.world.obs_spec(), Encoding::F32).unwrap();
         let room = WorldConfig::from_path(
             &Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/office.toml"),
@@ -1132,7 +1114,7 @@ mod tests {
     fn a_world_observes_with_the_weight_files_memory() {
         let mut cfg = tiny_config_for_tests();
         cfg.world.sensor.memory = Some(crate::env::world::MemoryConfig::TRACES);
-        let agent = AnyAgent::new(&cfg, cfg.policy_obs_dim());
+        let agent = AnyAgent::new(&cfg, obs_dim(&cfg.world));
         let bytes = weight_file(&agent, &cfg.world.obs_spec(), Encoding::Int8).unwrap();
         let room = WorldConfig::from_path(
             &Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/office.toml"),
@@ -1148,55 +1130,9 @@ mod tests {
         assert_eq!(world_for_weights(&traced, &plain).unwrap().0, room);
     }
 
-    /// A policy with the handedness input is written with the input folded in at the robot's
-    /// value: the runtime, given the observation alone, acts as the agent does given it and
-    /// `+1` (to rounding), for TD3 and ITD3; an agent of any other width is refused.
-    #[test]
-    fn a_handed_policy_is_written_as_it_acts_at_plus_one() {
-        use rand::{rngs::StdRng, Rng, SeedableRng};
-        for algo in [Algo::Td3, Algo::Itd3] {
-            let mut cfg = tiny_config_for_tests();
-            cfg.algo = algo;
-            cfg.train.handedness = true;
-            let spec = cfg.world.obs_spec();
-            let n = spec.obs_dim();
-            assert_eq!(cfg.policy_obs_dim(), n + 1);
-            let mut agent = AnyAgent::new(&cfg, cfg.policy_obs_dim());
-            let bytes = weight_file(&agent, &spec, Encoding::F32).unwrap();
-            let mut runtime = RuntimePolicy::load(&bytes, &spec).unwrap();
-            let mut rng = StdRng::seed_from_u64(3);
-            let mut sides_differ = false;
-            for _ in 0..20 {
-                let obs: Vec<f32> = (0..n).map(|_| rng.random::<f32>()).collect();
-                let (mut plus, mut minus) = (obs.clone(), obs.clone());
-                plus.push(crate::env::world::HANDEDNESS);
-                minus.push(-crate::env::world::HANDEDNESS);
-                let (mut a, mut b, mut c) = ([0.0; 2], [0.0; 2], [0.0; 2]);
-                agent.act(&plus, &mut a);
-                runtime.act(&obs, &mut b);
-                agent.act(&minus, &mut c);
-                for k in 0..2 {
-                    assert!((a[k] - b[k]).abs() < 1e-5, "{algo:?}: {a:?} against {b:?}");
-                }
-                sides_differ |= (a[0] - c[0]).abs() + (a[1] - c[1]).abs() > 1e-4;
-            }
-            assert!(sides_differ, "{algo:?}: the input reaches the action");
-            for width in [n - 1, n + 2] {
-                let other = AnyAgent::new(&cfg, width);
-                assert!(
-                    matches!(
-                        weight_file(&other, &spec, Encoding::F32),
-                        Err(itd3_core::WeightError::InvalidSpec)
-                    ),
-                    "{algo:?}: width {width}"
-                );
-            }
-        }
-    }
-
     fn agent_without_memory() -> AnyAgent {
         let cfg = tiny_config_for_tests();
-        AnyAgent::new(&cfg, cfg.policy_obs_dim())
+        AnyAgent::new(&cfg, obs_dim(&cfg.world))
     }
 
     /// Training and validation episodes run to `training_episode_steps`; the world, which the

@@ -42,10 +42,6 @@ const REACH_MARGIN: f32 = 0.06;
 /// Width of the privileged tail [`NavWorld::with_privileged`] appends to the observation.
 pub const PRIVILEGED_DIM: usize = 3;
 
-/// The handedness input of the robot's own transitions ([`NavWorld::with_handedness`]); their
-/// mirror images read its negative.
-pub const HANDEDNESS: f32 = 1.0;
-
 /// Unicycle kinematics integrated exactly over `dt` (an arc for `ω ≠ 0`).
 pub fn integrate(pose: Pose2, linear: f32, angular: f32, dt: f32) -> Pose2 {
     let th = pose.heading;
@@ -92,8 +88,6 @@ pub struct NavWorld {
     rng: StdRng,
     /// Appends the privileged tail to every observation ([`NavWorld::with_privileged`]).
     privileged: bool,
-    /// Appends the handedness input to every observation ([`NavWorld::with_handedness`]).
-    handedness: bool,
 }
 
 /// What [`NavWorld::save_episode`] keeps: the seed regenerates the layout; the rest is the
@@ -131,7 +125,6 @@ impl NavWorld {
             episode_seed: 0,
             rng: StdRng::seed_from_u64(0),
             privileged: false,
-            handedness: false,
             config,
         })
     }
@@ -151,21 +144,6 @@ impl NavWorld {
     pub fn with_privileged(mut self, on: bool) -> Self {
         self.privileged = on;
         self
-    }
-
-    /// This world with (`on`) or without the handedness input, one constant `+1` after the
-    /// robot's observation (before any privileged tail), which [`Env::mirror`] turns into `−1`
-    /// (docs/design.md §3): a trainer-side input that tells the robot's own transitions from
-    /// their mirror images. An exported policy reads the `+1` folded into its biases
-    /// ([`crate::run::export::weight_file`]); a robot never sends it.
-    pub fn with_handedness(mut self, on: bool) -> Self {
-        self.handedness = on;
-        self
-    }
-
-    /// Width of the handedness input ([`NavWorld::with_handedness`]): 1 or 0.
-    fn handedness_dim(&self) -> usize {
-        usize::from(self.handedness)
     }
 
     /// The configuration.
@@ -374,13 +352,9 @@ impl NavWorld {
                 &mut obs[..n],
             )
             .expect("observation buffer has obs_dim floats");
-        if self.handedness {
-            obs[n] = HANDEDNESS;
-        }
         if self.privileged {
             let tail = self.privileged_features();
-            let at = n + self.handedness_dim();
-            obs[at..at + PRIVILEGED_DIM].copy_from_slice(&tail);
+            obs[n..n + PRIVILEGED_DIM].copy_from_slice(&tail);
         }
     }
 
@@ -516,9 +490,7 @@ impl NavWorld {
 
 impl Env for NavWorld {
     fn obs_dim(&self) -> usize {
-        self.obs_spec.obs_dim()
-            + self.handedness_dim()
-            + if self.privileged { PRIVILEGED_DIM } else { 0 }
+        self.obs_spec.obs_dim() + if self.privileged { PRIVILEGED_DIM } else { 0 }
     }
 
     fn act_dim(&self) -> usize {
@@ -578,17 +550,12 @@ impl Env for NavWorld {
 
     /// The reflection in the robot's heading (`ObsSpec::mirror_source`): a room and its
     /// mirror image are equally likely rooms, and the robot turns the other way in it. The
-    /// privileged tail's direction changes side too, the handedness input its sign; the
-    /// angular action changes sign.
+    /// privileged tail's direction changes side too; the angular action changes sign.
     fn mirror(&self) -> Option<Mirror> {
         let n = self.obs_spec.obs_dim();
         let mut obs: Vec<_> = (0..n).map(|j| self.obs_spec.mirror_source(j)).collect();
-        if self.handedness {
-            obs.push((n, -1.0));
-        }
         if self.privileged {
-            let at = n + self.handedness_dim();
-            obs.extend([(at, 1.0), (at + 1, 1.0), (at + 2, -1.0)]);
+            obs.extend([(n, 1.0), (n + 1, 1.0), (n + 2, -1.0)]);
         }
         Some(Mirror {
             obs,

@@ -828,37 +828,3 @@ fn the_mirror_of_a_transition_is_the_transition_in_the_mirrored_room() {
         assert_eq!(batch.act[3], -turn);
     }
 }
-
-/// The handedness input: one `+1` after the robot's own observation and before the privileged
-/// tail, which keeps its values; the world's mirror negates it and moves the tail's sources
-/// one place on with it.
-#[test]
-fn the_handedness_input_is_one_and_its_mirror_minus_one() {
-    let c = empty_room();
-    let (pose, goal) = (Pose2::new(3.0, 3.0, 0.4), Point2::new(7.0, 6.0));
-    let mut plain = NavWorld::new(c.clone()).unwrap().with_privileged(true);
-    let mut handed = NavWorld::new(c)
-        .unwrap()
-        .with_privileged(true)
-        .with_handedness(true);
-    let (mut a, mut b) = (buf(&plain), buf(&handed));
-    assert_eq!(b.len(), a.len() + 1);
-    let n = a.len() - PRIVILEGED_DIM;
-    plain.set_scene(pose, goal, &mut a);
-    handed.set_scene(pose, goal, &mut b);
-    for _ in 0..2 {
-        assert_eq!(a[..n], b[..n]);
-        assert_eq!(b[n], HANDEDNESS);
-        assert_eq!(a[n..], b[n + 1..]);
-        plain.step(&[0.5, 0.3], &mut a);
-        handed.step(&[0.5, 0.3], &mut b);
-    }
-    let (pm, hm) = (plain.mirror().unwrap(), handed.mirror().unwrap());
-    assert_eq!(hm.obs.len(), b.len());
-    assert_eq!(hm.obs[..n], pm.obs[..n]);
-    assert_eq!(hm.obs[n], (n, -1.0));
-    for (k, &(src, sign)) in pm.obs[n..].iter().enumerate() {
-        assert_eq!(hm.obs[n + 1 + k], (src + 1, sign));
-    }
-    assert_eq!(hm.act, pm.act);
-}
