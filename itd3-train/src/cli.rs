@@ -48,10 +48,10 @@ macro_rules! out {
 const DEFAULT_EVAL_EPISODES: usize = 500;
 
 /// Environment steps of a run unless `--steps` says otherwise, for `train` and `compare` alike
-/// (so a comparison's runs are the default command's recipe). With mirror images, 500,000
-/// against 350,000 steps raised success in every room over three seeds (README "Training on
-/// to 500,000 steps"), at 43 % more training time.
-const DEFAULT_STEPS: usize = 500_000;
+/// (so a comparison's runs are the default command's recipe). With mirror images, training on
+/// from 350,000 to 500,000 and to 700,000 steps raised success over three seeds (README
+/// "Training on to 700,000 steps"), at twice the training time of 350,000.
+const DEFAULT_STEPS: usize = 700_000;
 
 #[derive(Parser)]
 #[command(
