@@ -5,7 +5,8 @@
 //! <run dir>/metrics.csv       one row per evaluation window (the paper's figures 1-4)
 //! <run dir>/checkpoint.bin    agent + replay + loop state + the episode in progress, written
 //!                             atomically (temp + rename): a run killed at any point and
-//!                             resumed ends with the same weights, byte for byte
+//!                             resumed ends with the same weights, byte for byte; its copy of
+//!                             the configuration is TOML, so it survives new config fields
 //! <run dir>/policy.itd3       the exported f32 weight file; policy-int8.itd3 the int8 one
 //! <run dir>/report.json       held-out results; report.md the same for people
 //! <run dir>/plots/*.png       curves and evaluation trajectories
@@ -651,19 +652,54 @@ impl RunDir {
     }
 }
 
-/// Reads a checkpoint file.
+/// First bytes of a checkpoint that carries its configuration as TOML. A checkpoint without
+/// them is the older layout, the whole [`Checkpoint`] in postcard, which begins with the
+/// algorithm's variant index (0 or 1) and is still read.
+const CHECKPOINT_MAGIC: &[u8; 8] = b"ITD3CK02";
+
+/// What follows [`CHECKPOINT_MAGIC`]: the configuration as `config.toml` text, then the rest
+/// of the [`Checkpoint`] in postcard.
+type CheckpointBody = (
+    String,
+    AgentState,
+    LoopState,
+    ReplayBuffer,
+    Option<BestPolicy>,
+);
+
+/// Reads a checkpoint file. Its configuration is TOML, so a checkpoint written before a
+/// configuration field was added still resumes (the field takes its documented default, as
+/// in an older `config.toml`).
 pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, RunError> {
     let bytes = fs::read(path).map_err(io("cannot read checkpoint", path))?;
-    postcard::from_bytes(&bytes).map_err(|e| RunError::Format {
+    let bad = |message: String| RunError::Format {
         what: "checkpoint (written by another version, or damaged)",
         path: path.display().to_string(),
-        message: e.to_string(),
+        message,
+    };
+    let Some(body) = bytes.strip_prefix(CHECKPOINT_MAGIC) else {
+        return postcard::from_bytes(&bytes).map_err(|e| bad(e.to_string()));
+    };
+    let (config, agent, state, replay, best): CheckpointBody =
+        postcard::from_bytes(body).map_err(|e| bad(e.to_string()))?;
+    let config = toml::from_str(&config).map_err(|e| bad(format!("its configuration: {e}")))?;
+    Ok(Checkpoint {
+        config,
+        agent,
+        state,
+        replay,
+        best,
     })
 }
 
-/// Writes a checkpoint atomically.
+/// Writes a checkpoint atomically: [`CHECKPOINT_MAGIC`], the configuration as TOML, the rest
+/// in postcard.
 pub fn write_checkpoint(path: &Path, ck: &Checkpoint) -> Result<(), RunError> {
-    let bytes = postcard::to_allocvec(ck)
+    let config = toml::to_string(&ck.config)
+        .map_err(|e| RunError::Run(format!("cannot encode run configuration: {e}")))?;
+    let body = (&config, &ck.agent, &ck.state, &ck.replay, &ck.best);
+    let mut bytes = CHECKPOINT_MAGIC.to_vec();
+    postcard::to_io(&body, &mut bytes)
         .map_err(|e| RunError::Run(format!("cannot encode checkpoint: {e}")))?;
     write_atomic(path, &bytes)
 }
@@ -1343,6 +1379,52 @@ mod tests {
         td3_cfg.algo = Algo::Td3;
         let mut td3 = AnyAgent::new(&td3_cfg, n);
         assert!(td3.restore(ck.agent).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn checkpoints_of_the_older_layout_and_older_configurations_still_resume() {
+        let cfg = tiny_config_for_tests();
+        let n = obs_dim(&cfg.world);
+        let agent = AnyAgent::new(&cfg, n);
+        let ck = |config: RunConfig| Checkpoint {
+            config,
+            agent: agent.snapshot(),
+            state: LoopState::default(),
+            replay: ReplayBuffer::new(16, n, 2),
+            best: None,
+        };
+        let dir = std::env::temp_dir().join(format!("itd3-ck-old-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("checkpoint.bin");
+        // the layout before the configuration was TOML: the whole checkpoint in postcard
+        std::fs::write(&path, postcard::to_allocvec(&ck(cfg.clone())).unwrap()).unwrap();
+        assert_eq!(read_checkpoint(&path).unwrap().config, cfg);
+        // a checkpoint written before `train.mirror` existed: the field takes its default for
+        // older files (off), the run resumes as it was configured
+        let mut old = cfg.clone();
+        old.train.mirror = false;
+        write_checkpoint(&path, &ck(old.clone())).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        let body = &bytes[CHECKPOINT_MAGIC.len()..];
+        let (text, a, s, r, b): CheckpointBody = postcard::from_bytes(body).unwrap();
+        let without: String = text
+            .lines()
+            .filter(|l| !l.starts_with("mirror ="))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_ne!(without, text, "the configuration had a `mirror` line");
+        let mut older = CHECKPOINT_MAGIC.to_vec();
+        postcard::to_io(&(without, a, s, r, b), &mut older).unwrap();
+        std::fs::write(&path, &older).unwrap();
+        assert_eq!(read_checkpoint(&path).unwrap().config, old);
+        // a configuration that is not TOML is refused with a sentence
+        let mut broken = CHECKPOINT_MAGIC.to_vec();
+        let (_, a, s, r, b): CheckpointBody = postcard::from_bytes(body).unwrap();
+        postcard::to_io(&("algo = ".to_string(), a, s, r, b), &mut broken).unwrap();
+        std::fs::write(&path, &broken).unwrap();
+        let e = read_checkpoint(&path).err().expect("broken").to_string();
+        assert!(e.contains("its configuration"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
