@@ -692,8 +692,8 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, RunError> {
     })
 }
 
-/// Writes a checkpoint atomically: [`CHECKPOINT_MAGIC`], the configuration as TOML, the rest
-/// in postcard.
+/// Writes a checkpoint atomically: eight magic bytes (`ITD3CK02`), the configuration as TOML,
+/// the rest in postcard.
 pub fn write_checkpoint(path: &Path, ck: &Checkpoint) -> Result<(), RunError> {
     let config = toml::to_string(&ck.config)
         .map_err(|e| RunError::Run(format!("cannot encode run configuration: {e}")))?;
