@@ -49,9 +49,9 @@ const DEFAULT_EVAL_EPISODES: usize = 500;
 
 /// Environment steps of a run unless `--steps` says otherwise, for `train` and `compare` alike
 /// (so a comparison's runs are the default command's recipe). With mirror images, training on
-/// from 350,000 to 500,000 and to 700,000 steps raised success over three seeds (README
-/// "Training on to 700,000 steps"), at twice the training time of 350,000.
-const DEFAULT_STEPS: usize = 700_000;
+/// from 350,000 to 500,000, 700,000 and 1,000,000 steps raised success over three seeds
+/// (README "Training on to 1,000,000 steps"), at three times the training time of 350,000.
+const DEFAULT_STEPS: usize = 1_000_000;
 
 #[derive(Parser)]
 #[command(
