@@ -1303,10 +1303,9 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
     let plot = draw_curves(
         &args.out,
         "success_curves",
-        &format!(
-            "Validation success rate on `{}` over training (mean, min-max over seeds)",
-            world.name
-        ),
+        // the runs' own validation episodes (their training mix), whatever room they are
+        // tested in here
+        "Validation success rate over training (mean, min-max over seeds)",
         &curves,
     )
     .map_err(RunError::Run)?;

@@ -105,7 +105,9 @@ pub fn results_section(
     format!(
         "#### World `{world}` ({preset} preset)\n\n{}\nEach run is evaluated on {episodes} held-out \
          episodes (evaluation seeds never used in training) through `itd3-embedded`; ± is the \
-         standard deviation across seeds.\n\n![validation success over training, {world}]({plot})\n",
+         standard deviation across seeds. The plot is the runs' own validation success over \
+         training (their training mix, not this room).\n\n\
+         ![validation success over training]({plot})\n",
         results_table(rows)
     )
 }
