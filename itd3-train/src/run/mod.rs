@@ -570,7 +570,8 @@ impl Exportable for AnyAgent {
     }
 }
 
-/// What a checkpoint holds.
+/// What a checkpoint holds. Its serde derives are the older file layout (the whole struct in
+/// postcard), which [`read_checkpoint`] still reads; [`write_checkpoint`] writes the newer one.
 #[derive(Serialize, Deserialize)]
 pub struct Checkpoint {
     /// The run's configuration (a resumed run must match it).
@@ -695,8 +696,7 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, RunError> {
 /// Writes a checkpoint atomically: eight magic bytes (`ITD3CK02`), the configuration as TOML,
 /// the rest in postcard.
 pub fn write_checkpoint(path: &Path, ck: &Checkpoint) -> Result<(), RunError> {
-    let config = toml::to_string(&ck.config)
-        .map_err(|e| RunError::Run(format!("cannot encode run configuration: {e}")))?;
+    let config = config_toml(&ck.config)?;
     let body = (&config, &ck.agent, &ck.state, &ck.replay, &ck.best);
     let mut bytes = CHECKPOINT_MAGIC.to_vec();
     postcard::to_io(&body, &mut bytes)
@@ -907,11 +907,14 @@ pub fn read_config(path: &Path) -> Result<RunConfig, RunError> {
     Ok(cfg)
 }
 
+/// A run configuration as `config.toml` text (also a checkpoint's copy of it).
+fn config_toml(cfg: &RunConfig) -> Result<String, RunError> {
+    toml::to_string(cfg).map_err(|e| RunError::Run(format!("cannot encode run configuration: {e}")))
+}
+
 /// Writes a run's `config.toml`.
 pub fn write_config(path: &Path, cfg: &RunConfig) -> Result<(), RunError> {
-    let text = toml::to_string(cfg)
-        .map_err(|e| RunError::Run(format!("cannot encode run configuration: {e}")))?;
-    write_atomic(path, text.as_bytes())
+    write_atomic(path, config_toml(cfg)?.as_bytes())
 }
 
 /// A run of ITD3 small enough for unit tests: 1,200 steps of 16-wide networks on one thread,
