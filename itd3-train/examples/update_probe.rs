@@ -1,7 +1,8 @@
 //! Times TD3 or ITD3 updates at batch 256 without criterion's overhead:
-//! `cargo run -p itd3-train --release --example update_probe -- [itd3|td3] [paper|compact] [threads] [gap_us]`;
+//! `cargo run -p itd3-train --release --example update_probe -- [itd3|td3] [paper|compact] [threads] [gap_us] [search]`;
 //! `gap_us` spins that long on the calling thread between updates (as the training loop's step
-//! does), and only the updates are timed.
+//! does), and only the updates are timed; `search` is the action search's number of candidates
+//! (`train --action-search`, 0 unless given; the default command's is 8).
 use itd3_train::rl::agent::Agent;
 use itd3_train::rl::itd3::{Itd3, Itd3Config};
 use itd3_train::rl::replay::Batch;
@@ -15,7 +16,9 @@ fn main() {
     let threads: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(2);
     let gap =
         std::time::Duration::from_micros(args.next().and_then(|s| s.parse().ok()).unwrap_or(0));
+    let search: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(0);
     let mut cfg = Itd3Config::default();
+    cfg.td3.action_search = search;
     if preset == "compact" {
         cfg.td3.hidden = 64;
         cfg.latent = 64;
@@ -48,7 +51,7 @@ fn main() {
         }
         let dt = timed.as_secs_f64() / n as f64;
         println!(
-            "{algo} {preset}: {:.2} ms/update, {:.0} updates/s on {threads} thread(s)",
+            "{algo} {preset}, action search {search}: {:.2} ms/update, {:.0} updates/s on {threads} thread(s)",
             dt * 1e3,
             1.0 / dt
         );
