@@ -32,6 +32,10 @@ pub struct GeneratorConfig {
     /// corridor, each a dead end with one doorway. Off by default, so the generated test set
     /// (`--world generated`) stays the rooms it has always been.
     pub dead_end_offices: bool,
+    /// Range of the width (m) of a dead-end office along its corridor (see
+    /// [`Self::dead_end_offices`]); the last office on each side also takes what is left of the
+    /// corridor when that is narrower than the low end.
+    pub office_width: [f32; 2],
     /// Probability that an episode's goal is drawn where the free path to it is at least
     /// [`Self::min_detour`] times the straight line (ours, a curriculum towards the rooms where
     /// the way round matters; docs/design.md §1), in the file's own room and in generated ones.
@@ -53,6 +57,7 @@ impl Default for GeneratorConfig {
             radius: [0.05, 0.4],
             furniture: 3,
             dead_end_offices: false,
+            office_width: [2.5, 4.5],
             detour_share: 0.0,
             min_detour: 1.3,
         }
@@ -135,6 +140,7 @@ impl GeneratorConfig {
         range("size", self.size, 4.0, 40.0)?;
         range("doorway", self.doorway, 0.5, 5.0)?;
         range("radius", self.radius, 0.01, 1.0)?;
+        range("office_width", self.office_width, 2.0, 14.0)?;
         let [lo, hi] = self.clutter;
         if lo > hi || hi > 64 {
             return Err(invalid(
@@ -241,7 +247,8 @@ impl GeneratorConfig {
     }
 
     /// Offices off a corridor, as in an office building: a corridor 1.2–2 m wide along the
-    /// room's long side, wall to wall, and on each side of it offices 2.5–4.5 m wide, each
+    /// room's long side, wall to wall, and on each side of it offices
+    /// [`Self::office_width`] wide (2.5–4.5 m by default), each
     /// with one doorway onto the corridor and no other way out. Every office is reachable and
     /// a dead end: a robot that enters the wrong one has to leave the way it came.
     fn dead_end_offices(&self, rng: &mut StdRng, w: f32, h: f32, walls: &mut Vec<Segment>) {
@@ -261,8 +268,9 @@ impl GeneratorConfig {
         for (side, outer) in [(centre - width / 2.0, 0.0), (centre + width / 2.0, across)] {
             let mut at = 0.0;
             while at < long {
-                let mut next = at + rng.random_range(2.5..=4.5f32);
-                if long - next < 2.5 {
+                let [narrowest, widest] = self.office_width;
+                let mut next = at + rng.random_range(narrowest..=widest);
+                if long - next < narrowest {
                     next = long;
                 }
                 for (a, b) in self.pieces_with_doors(rng, (at, next), 1) {
@@ -465,17 +473,25 @@ mod tests {
 
     #[test]
     fn dead_end_offices_leave_no_part_of_a_room_sealed_off() {
-        let g = GeneratorConfig {
-            dead_end_offices: true,
-            ..GeneratorConfig::default()
-        };
-        assert_ne!(fingerprint(&g), fingerprint(&GeneratorConfig::default()));
+        for office_width in [[2.5, 4.5], [4.0, 6.5]] {
+            let g = GeneratorConfig {
+                dead_end_offices: true,
+                office_width,
+                ..GeneratorConfig::default()
+            };
+            assert_ne!(fingerprint(&g), fingerprint(&GeneratorConfig::default()));
+            dead_end_rooms_are_connected(&g);
+        }
+    }
+
+    fn dead_end_rooms_are_connected(g: &GeneratorConfig) {
         for seed in 0..200 {
             let rng = &mut StdRng::seed_from_u64(seed);
             let (w, h) = (rng.random_range(6.0..=14.0), rng.random_range(6.0..=14.0));
             let mut walls = room_walls(w, h);
             g.dead_end_offices(rng, w, h, &mut walls);
-            assert!(walls.len() >= 10, "seed {seed}: {} walls", walls.len());
+            // The room's four, and at least one office a side: two wall pieces round its door.
+            assert!(walls.len() >= 8, "seed {seed}: {} walls", walls.len());
             let room = Room {
                 width: w,
                 height: h,
@@ -485,6 +501,53 @@ mod tests {
             let from = cells.first_free().expect("a room has free space");
             let reached = super::super::ReachGrid::from_cells(&cells, from).reached_cells();
             assert_eq!(reached, cells.count(), "seed {seed}: an office sealed off");
+        }
+    }
+
+    /// Every dead-end office is at least `office_width`'s low end wide and at most both ends
+    /// together (the last one on a side takes the remainder).
+    #[test]
+    fn dead_end_offices_are_as_wide_as_asked() {
+        for office_width in [[2.5, 4.5], [4.0, 6.5]] {
+            let g = GeneratorConfig {
+                dead_end_offices: true,
+                office_width,
+                ..GeneratorConfig::default()
+            };
+            let [narrowest, widest] = office_width;
+            for seed in 0..200 {
+                let rng = &mut StdRng::seed_from_u64(seed);
+                let (w, h) = (rng.random_range(6.0..=14.0), rng.random_range(6.0..=14.0));
+                let mut walls = room_walls(w, h);
+                g.dead_end_offices(rng, w, h, &mut walls);
+                let (long, across) = if w >= h { (w, h) } else { (h, w) };
+                // In the long side's frame: (along, across) of each end.
+                let frame = |p: nalgebra::Point2<f32>| if w >= h { (p.x, p.y) } else { (p.y, p.x) };
+                for outer in [0.0, across] {
+                    let mut cuts: Vec<f32> = walls[4..]
+                        .iter()
+                        .map(|s| (frame(s.from), frame(s.to)))
+                        .filter(|&((a0, _), (a1, c1))| a0 == a1 && c1 == outer)
+                        .map(|((a0, _), _)| a0)
+                        .collect();
+                    if long >= narrowest + widest {
+                        assert!(
+                            !cuts.is_empty(),
+                            "{office_width:?}, seed {seed}: no partition"
+                        );
+                    }
+                    cuts.extend([0.0, long]);
+                    cuts.sort_by(f32::total_cmp);
+                    for pair in cuts.windows(2) {
+                        let width = pair[1] - pair[0];
+                        assert!(
+                            width >= narrowest.min(long) - 1e-4
+                                && width <= narrowest + widest + 1e-4,
+                            "{office_width:?}, seed {seed}: an office {width} m wide"
+                        );
+                    }
+                }
+            }
         }
     }
 
@@ -507,5 +570,13 @@ mod tests {
             ..d()
         });
         assert!(bad_share.contains("generator.share"), "{bad_share}");
+        let bad_office = refused(GeneratorConfig {
+            office_width: [1.0, 3.0],
+            ..d()
+        });
+        assert!(
+            bad_office.contains("generator.office_width"),
+            "{bad_office}"
+        );
     }
 }
