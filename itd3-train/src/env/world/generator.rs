@@ -33,7 +33,7 @@ pub struct GeneratorConfig {
     /// (`--world generated`) stays the rooms it has always been.
     pub dead_end_offices: bool,
     /// Range of the width (m) of a dead-end office along its corridor (see
-    /// [`Self::dead_end_offices`]); the last office on each side also takes what is left of the
+    /// `dead_end_offices`); the last office on each side also takes what is left of the
     /// corridor when that is narrower than the low end.
     pub office_width: [f32; 2],
     /// Probability that an episode's goal is drawn where the free path to it is at least
