@@ -265,10 +265,10 @@ impl GeneratorConfig {
         let width = rng.random_range(1.2..=2.0f32);
         let centre = rng
             .random_range(2.0 + width / 2.0..=(across - 2.0 - width / 2.0).max(2.0 + width / 2.0));
+        let [narrowest, widest] = self.office_width;
         for (side, outer) in [(centre - width / 2.0, 0.0), (centre + width / 2.0, across)] {
             let mut at = 0.0;
             while at < long {
-                let [narrowest, widest] = self.office_width;
                 let mut next = at + rng.random_range(narrowest..=widest);
                 if long - next < narrowest {
                     next = long;
@@ -471,36 +471,44 @@ mod tests {
         );
     }
 
-    #[test]
-    fn dead_end_offices_leave_no_part_of_a_room_sealed_off() {
-        for office_width in [[2.5, 4.5], [4.0, 6.5]] {
-            let g = GeneratorConfig {
+    /// Generators of dead-end offices at the default widths and at wider ones.
+    fn dead_end_generators() -> impl Iterator<Item = GeneratorConfig> {
+        [[2.5, 4.5], [4.0, 6.5]]
+            .into_iter()
+            .map(|office_width| GeneratorConfig {
                 dead_end_offices: true,
                 office_width,
                 ..GeneratorConfig::default()
-            };
-            assert_ne!(fingerprint(&g), fingerprint(&GeneratorConfig::default()));
-            dead_end_rooms_are_connected(&g);
-        }
+            })
     }
 
-    fn dead_end_rooms_are_connected(g: &GeneratorConfig) {
-        for seed in 0..200 {
-            let rng = &mut StdRng::seed_from_u64(seed);
-            let (w, h) = (rng.random_range(6.0..=14.0), rng.random_range(6.0..=14.0));
-            let mut walls = room_walls(w, h);
-            g.dead_end_offices(rng, w, h, &mut walls);
-            // The room's four, and at least one office a side: two wall pieces round its door.
-            assert!(walls.len() >= 8, "seed {seed}: {} walls", walls.len());
-            let room = Room {
-                width: w,
-                height: h,
-            };
-            // The robot's disc (0.2 m) with the reachability check's margin.
-            let cells = super::super::FreeCells::new(&room, &walls, &[], 0.26);
-            let from = cells.first_free().expect("a room has free space");
-            let reached = super::super::ReachGrid::from_cells(&cells, from).reached_cells();
-            assert_eq!(reached, cells.count(), "seed {seed}: an office sealed off");
+    /// Seed `seed`'s room of 6–14 m a side with `g`'s dead-end offices: its sides and walls.
+    fn dead_end_room(g: &GeneratorConfig, seed: u64) -> (f32, f32, Vec<Segment>) {
+        let rng = &mut StdRng::seed_from_u64(seed);
+        let (w, h) = (rng.random_range(6.0..=14.0), rng.random_range(6.0..=14.0));
+        let mut walls = room_walls(w, h);
+        g.dead_end_offices(rng, w, h, &mut walls);
+        (w, h, walls)
+    }
+
+    #[test]
+    fn dead_end_offices_leave_no_part_of_a_room_sealed_off() {
+        for g in dead_end_generators() {
+            assert_ne!(fingerprint(&g), fingerprint(&GeneratorConfig::default()));
+            for seed in 0..200 {
+                let (w, h, walls) = dead_end_room(&g, seed);
+                // The room's four, and at least one office a side: two wall pieces round its door.
+                assert!(walls.len() >= 8, "seed {seed}: {} walls", walls.len());
+                let room = Room {
+                    width: w,
+                    height: h,
+                };
+                // The robot's disc (0.2 m) with the reachability check's margin.
+                let cells = super::super::FreeCells::new(&room, &walls, &[], 0.26);
+                let from = cells.first_free().expect("a room has free space");
+                let reached = super::super::ReachGrid::from_cells(&cells, from).reached_cells();
+                assert_eq!(reached, cells.count(), "seed {seed}: an office sealed off");
+            }
         }
     }
 
@@ -508,18 +516,11 @@ mod tests {
     /// together (the last one on a side takes the remainder).
     #[test]
     fn dead_end_offices_are_as_wide_as_asked() {
-        for office_width in [[2.5, 4.5], [4.0, 6.5]] {
-            let g = GeneratorConfig {
-                dead_end_offices: true,
-                office_width,
-                ..GeneratorConfig::default()
-            };
+        for g in dead_end_generators() {
+            let office_width = g.office_width;
             let [narrowest, widest] = office_width;
             for seed in 0..200 {
-                let rng = &mut StdRng::seed_from_u64(seed);
-                let (w, h) = (rng.random_range(6.0..=14.0), rng.random_range(6.0..=14.0));
-                let mut walls = room_walls(w, h);
-                g.dead_end_offices(rng, w, h, &mut walls);
+                let (w, h, walls) = dead_end_room(&g, seed);
                 let (long, across) = if w >= h { (w, h) } else { (h, w) };
                 // In the long side's frame: (along, across) of each end.
                 let frame = |p: nalgebra::Point2<f32>| if w >= h { (p.x, p.y) } else { (p.y, p.x) };
