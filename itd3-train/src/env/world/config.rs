@@ -20,9 +20,10 @@ pub struct Room {
     pub height: f32,
 }
 
-/// How the circular obstacles re-placed at random every episode are drawn.
+/// How the circular obstacles re-placed at random every episode are drawn. A field a world
+/// file leaves out takes [`ObstacleRule::default`]'s value.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct ObstacleRule {
     /// Obstacles per episode.
     pub count: usize,
@@ -32,6 +33,19 @@ pub struct ObstacleRule {
     pub radius_max: f32,
     /// Minimum free gap between an obstacle and any wall or other obstacle (m).
     pub clearance: f32,
+}
+
+impl Default for ObstacleRule {
+    /// None, and when a count is given, the built-in world's sizes: radii 0.15–0.4 m, 0.6 m
+    /// apart.
+    fn default() -> Self {
+        Self {
+            count: 0,
+            radius_min: 0.15,
+            radius_max: 0.4,
+            clearance: 0.6,
+        }
+    }
 }
 
 /// An axis-aligned region where starts or goals are drawn.
@@ -44,9 +58,28 @@ pub struct Region {
     pub max: [f32; 2],
 }
 
-/// The robot's body and velocity limits.
+/// How far in from the room's walls a start or goal region a world file leaves out begins (m),
+/// the built-in world's margin.
+pub const DEFAULT_REGION_MARGIN: f32 = 0.5;
+
+impl Region {
+    /// The whole room, [`DEFAULT_REGION_MARGIN`] in from its walls (at most half the room):
+    /// where starts and goals are drawn when a world file gives no region.
+    pub fn whole_room(room: Room) -> Self {
+        let margin = DEFAULT_REGION_MARGIN
+            .min(room.width / 2.0)
+            .min(room.height / 2.0);
+        Self {
+            min: [margin, margin],
+            max: [room.width - margin, room.height - margin],
+        }
+    }
+}
+
+/// The robot's body and velocity limits; a field a world file leaves out takes
+/// [`RobotConfig::default`]'s value.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct RobotConfig {
     /// Body radius (m).
     pub radius: f32,
@@ -61,16 +94,29 @@ pub struct RobotConfig {
     pub max_angular: f32,
 }
 
-/// The LiDAR.
+impl Default for RobotConfig {
+    /// The built-in world's robot, the one our policies drive: 0.2 m radius, 10 Hz, forward
+    /// only up to 1 m/s, turning up to 1 rad/s.
+    fn default() -> Self {
+        Self {
+            radius: 0.2,
+            dt: 0.1,
+            min_linear: 0.0,
+            max_linear: 1.0,
+            max_angular: 1.0,
+        }
+    }
+}
+
+/// The LiDAR; a field a world file leaves out takes [`SensorConfig::default`]'s value.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct SensorConfig {
     /// Observation bins over 360° (the model's LiDAR input): each takes the nearest return
     /// of its sector (`itd3_core::ObsSpec::bin_scan`, as on the robot).
     pub beams: usize,
     /// Returns per turn, evenly spaced from straight ahead counter-clockwise, like a 2D LiDAR
     /// (default 360). `rays = beams` is one ray per bin at its centre, the old sensor.
-    #[serde(default = "default_rays")]
     pub rays: usize,
     /// Range (m).
     pub max_range: f32,
@@ -78,15 +124,29 @@ pub struct SensorConfig {
     pub noise_std: f32,
     /// Probability that a return is invalid (reads NaN, as a LiDAR reports a missed echo);
     /// default 0.
-    #[serde(default)]
     pub dropout: f32,
     /// Goal distances are divided by this (m) and clipped to 1 in the observation.
     pub goal_distance_scale: f32,
     /// Traces of the recent past after the observation's base features (`[sensor.memory]`,
     /// docs/design.md §1); absent, the default, for none. Like `beams`, it belongs to the
     /// policy: `eval` and `hil` take it from the weight file.
-    #[serde(default)]
     pub memory: Option<MemoryConfig>,
+}
+
+impl Default for SensorConfig {
+    /// The built-in world's LiDAR, the one our policies see through: 360 returns per turn in
+    /// 24 bins, 3.5 m range, no noise, no dropped returns, goal distances over 15 m.
+    fn default() -> Self {
+        Self {
+            beams: 24,
+            rays: DEFAULT_RAYS,
+            max_range: 3.5,
+            noise_std: 0.0,
+            dropout: 0.0,
+            goal_distance_scale: 15.0,
+            memory: None,
+        }
+    }
 }
 
 /// The observation's traces (`itd3_core::obs::Memory::Traces`).
@@ -129,13 +189,9 @@ impl MemoryConfig {
 /// Returns per turn of the simulated LiDAR unless a world file says otherwise.
 pub const DEFAULT_RAYS: usize = 360;
 
-fn default_rays() -> usize {
-    DEFAULT_RAYS
-}
-
-/// Episode limits.
+/// Episode limits; a field a world file leaves out takes [`EpisodeConfig::default`]'s value.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct EpisodeConfig {
     /// Steps before a timeout (a truncation, not a terminal state).
     pub max_steps: usize,
@@ -143,6 +199,17 @@ pub struct EpisodeConfig {
     pub goal_tolerance: f32,
     /// Smallest start-to-goal distance (m).
     pub min_goal_distance: f32,
+}
+
+impl Default for EpisodeConfig {
+    /// The built-in world's: 500 steps, goals reached within 0.3 m, at least 1.5 m away.
+    fn default() -> Self {
+        Self {
+            max_steps: 500,
+            goal_tolerance: 0.3,
+            min_goal_distance: 1.5,
+        }
+    }
 }
 
 /// How the progress reward measures the distance to the goal.
@@ -164,9 +231,10 @@ pub enum ProgressMetric {
 ///  − turn · |angular action| − step`,
 /// where `d` is the goal distance measured by `progress_metric` and `clearance` the LiDAR's
 /// nearest reading minus the robot radius. Reaching the goal gives `goal`, a collision gives
-/// `collision`, both terminal.
+/// `collision`, both terminal. A field a world file leaves out takes
+/// [`RewardConfig::default`]'s value.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(default, deny_unknown_fields)]
 pub struct RewardConfig {
     /// Terminal reward for reaching the goal.
     pub goal: f32,
@@ -183,33 +251,52 @@ pub struct RewardConfig {
     /// Cost of every step (encourages short paths).
     pub step: f32,
     /// How `d` is measured; default `straight`.
-    #[serde(default)]
     pub progress_metric: ProgressMetric,
     /// With `geodesic` progress: the width (m) of a band beside walls and obstacles, beyond
     /// the reachability grid's clearance, in which a metre of the free path costs more, so
     /// that `d` is the length of the path that gives corners and posts a wide berth. Default
     /// 0: the plain free path.
-    #[serde(default)]
     pub clearance_band: f32,
     /// With `clearance_band > 0`: the extra cost of a metre of path at the band's inner edge,
     /// falling linearly to none at its outer edge (default 0).
-    #[serde(default)]
     pub clearance_cost: f32,
 }
 
+impl Default for RewardConfig {
+    /// The built-in world's weights (docs/design.md §1), with the paper's straight-line
+    /// progress.
+    fn default() -> Self {
+        Self {
+            goal: 100.0,
+            collision: -100.0,
+            progress: 25.0,
+            proximity: 2.0,
+            proximity_distance: 0.3,
+            turn: 0.05,
+            step: 0.1,
+            progress_metric: ProgressMetric::Straight,
+            clearance_band: 0.0,
+            clearance_cost: 0.0,
+        }
+    }
+}
+
 /// A whole world: room, walls, obstacle rules, start and goal regions, robot, sensor, episode
-/// limits and reward. [`WorldConfig::default`] is the built-in world.
+/// limits and reward. [`WorldConfig::default`] is the built-in world. A world file
+/// ([`WorldConfig::from_path`]) needs only `[room]`: every other field has a default, given on
+/// the field (docs/design.md §1). Deserialised directly (a run's `[world]`, a checkpoint), it
+/// needs `name`, `room`, `start`, `goal` and every section.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct WorldConfig {
-    /// A name for reports.
+    /// A name for reports (default: the file's name without its extension).
     pub name: String,
     /// The walled room.
     pub room: Room,
-    /// Internal wall segments (m).
+    /// Internal wall segments (m); default none.
     #[serde(default)]
     pub walls: Vec<Segment>,
-    /// Obstacles that never move.
+    /// Obstacles that never move; default none.
     #[serde(default)]
     pub fixed_obstacles: Vec<Circle>,
     /// Radius (m) of a round post at both ends of every internal wall, generated rooms' walls
@@ -218,24 +305,74 @@ pub struct WorldConfig {
     /// default) adds none; at most 0.25 m.
     #[serde(default)]
     pub wall_end_radius: f32,
-    /// Obstacles re-placed at random every episode.
+    /// Obstacles re-placed at random every episode; default none ([`ObstacleRule::default`]).
     pub obstacles: ObstacleRule,
-    /// Where the robot starts.
+    /// Where the robot starts; default the whole room ([`Region::whole_room`]).
     pub start: Region,
-    /// Where goals are placed.
+    /// Where goals are placed; default the whole room ([`Region::whole_room`]).
     pub goal: Region,
-    /// Body and limits.
+    /// Body and limits; default [`RobotConfig::default`].
     pub robot: RobotConfig,
-    /// The LiDAR.
+    /// The LiDAR; default [`SensorConfig::default`].
     pub sensor: SensorConfig,
-    /// Episode limits.
+    /// Episode limits; default [`EpisodeConfig::default`].
     pub episode: EpisodeConfig,
-    /// Reward weights.
+    /// Reward weights; default [`RewardConfig::default`].
     pub reward: RewardConfig,
     /// Procedural rooms: with probability `generator.share` an episode's room is generated
     /// instead of the one above (absent: never).
     #[serde(default)]
     pub generator: Option<GeneratorConfig>,
+}
+
+/// A world as a file may write it: [`WorldConfig`] with every field but `room` optional.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct WorldFile {
+    name: Option<String>,
+    room: Room,
+    #[serde(default)]
+    walls: Vec<Segment>,
+    #[serde(default)]
+    fixed_obstacles: Vec<Circle>,
+    #[serde(default)]
+    wall_end_radius: f32,
+    #[serde(default)]
+    obstacles: ObstacleRule,
+    start: Option<Region>,
+    goal: Option<Region>,
+    #[serde(default)]
+    robot: RobotConfig,
+    #[serde(default)]
+    sensor: SensorConfig,
+    #[serde(default)]
+    episode: EpisodeConfig,
+    #[serde(default)]
+    reward: RewardConfig,
+    #[serde(default)]
+    generator: Option<GeneratorConfig>,
+}
+
+impl WorldFile {
+    /// The world this file describes, named `fallback_name` if it gives no name.
+    fn into_world(self, fallback_name: &str) -> WorldConfig {
+        let whole_room = Region::whole_room(self.room);
+        WorldConfig {
+            name: self.name.unwrap_or_else(|| fallback_name.to_owned()),
+            room: self.room,
+            walls: self.walls,
+            fixed_obstacles: self.fixed_obstacles,
+            wall_end_radius: self.wall_end_radius,
+            obstacles: self.obstacles,
+            start: self.start.unwrap_or(whole_room),
+            goal: self.goal.unwrap_or(whole_room),
+            robot: self.robot,
+            sensor: self.sensor,
+            episode: self.episode,
+            reward: self.reward,
+            generator: self.generator,
+        }
+    }
 }
 
 /// Why a world description was refused.
@@ -310,12 +447,13 @@ impl Default for WorldConfig {
     /// anywhere free. Each wall can be passed on either side, so a memoryless policy that only
     /// sees 3.5 m around it is not trapped behind one.
     fn default() -> Self {
+        let room = Room {
+            width: 10.0,
+            height: 10.0,
+        };
         Self {
             name: "default".into(),
-            room: Room {
-                width: 10.0,
-                height: 10.0,
-            },
+            room,
             walls: vec![
                 Segment::new([2.0, 3.3], [6.0, 3.3]),
                 Segment::new([4.0, 6.7], [8.0, 6.7]),
@@ -324,51 +462,14 @@ impl Default for WorldConfig {
             wall_end_radius: 0.0,
             obstacles: ObstacleRule {
                 count: 6,
-                radius_min: 0.15,
-                radius_max: 0.4,
-                clearance: 0.6,
+                ..ObstacleRule::default()
             },
-            start: Region {
-                min: [0.5, 0.5],
-                max: [9.5, 9.5],
-            },
-            goal: Region {
-                min: [0.5, 0.5],
-                max: [9.5, 9.5],
-            },
-            robot: RobotConfig {
-                radius: 0.2,
-                dt: 0.1,
-                min_linear: 0.0,
-                max_linear: 1.0,
-                max_angular: 1.0,
-            },
-            sensor: SensorConfig {
-                beams: 24,
-                rays: DEFAULT_RAYS,
-                max_range: 3.5,
-                noise_std: 0.0,
-                dropout: 0.0,
-                goal_distance_scale: 15.0,
-                memory: None,
-            },
-            episode: EpisodeConfig {
-                max_steps: 500,
-                goal_tolerance: 0.3,
-                min_goal_distance: 1.5,
-            },
-            reward: RewardConfig {
-                goal: 100.0,
-                collision: -100.0,
-                progress: 25.0,
-                proximity: 2.0,
-                proximity_distance: 0.3,
-                turn: 0.05,
-                step: 0.1,
-                progress_metric: ProgressMetric::Straight,
-                clearance_band: 0.0,
-                clearance_cost: 0.0,
-            },
+            start: Region::whole_room(room),
+            goal: Region::whole_room(room),
+            robot: RobotConfig::default(),
+            sensor: SensorConfig::default(),
+            episode: EpisodeConfig::default(),
+            reward: RewardConfig::default(),
             generator: None,
         }
     }
@@ -385,7 +486,7 @@ impl WorldConfig {
         let is_json = path
             .extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("json"));
-        let config: Self = if is_json {
+        let file: WorldFile = if is_json {
             serde_json::from_str(&text).map_err(|e| WorldError::Parse {
                 path: shown,
                 message: e.to_string(),
@@ -396,6 +497,8 @@ impl WorldConfig {
                 message: e.to_string(),
             })?
         };
+        let stem = path.file_stem().and_then(|s| s.to_str());
+        let config = file.into_world(stem.unwrap_or("world"));
         config.validate()?;
         Ok(config)
     }
@@ -543,7 +646,9 @@ impl WorldConfig {
         check("obstacles.radius_min", o.radius_min, 0.0, false)?;
         check("obstacles.radius_max", o.radius_max, o.radius_min, true)?;
         check("obstacles.clearance", o.clearance, 0.0, true)?;
-        if 2.0 * (o.radius_max + o.clearance) >= self.room.width.min(self.room.height) {
+        if o.count > 0
+            && 2.0 * (o.radius_max + o.clearance) >= self.room.width.min(self.room.height)
+        {
             return Err(invalid(
                 "obstacles.radius_max",
                 "obstacles do not fit in the room",

@@ -9,7 +9,7 @@ mod shapes;
 
 pub use config::{
     EpisodeConfig, MemoryConfig, ObstacleRule, ProgressMetric, Region, RewardConfig, RobotConfig,
-    Room, SensorConfig, WorldConfig, WorldError, DEFAULT_RAYS,
+    Room, SensorConfig, WorldConfig, WorldError, DEFAULT_RAYS, DEFAULT_REGION_MARGIN,
 };
 pub use generator::{GeneratorConfig, Layout};
 pub use lidar::Lidar;

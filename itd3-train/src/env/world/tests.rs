@@ -262,6 +262,79 @@ fn example_worlds_load_and_default_file_is_the_built_in_world() {
     assert_eq!(back, WorldConfig::default());
 }
 
+/// A file with only a room and a wall is the built-in world's robot, sensor, episode limits
+/// and reward in that room, with no random obstacles, starts and goals anywhere in it, and the
+/// file's name; a section given in part keeps the defaults of the fields it leaves out.
+#[test]
+fn a_world_file_needs_only_its_room() {
+    let dir = std::env::temp_dir().join(format!("itd3-world-minimal-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let minimal = dir.join("my-lab.toml");
+    let room = "[room]\nwidth = 8.0\nheight = 6.0\n[[walls]]\nfrom = [4.0, 0.0]\nto = [4.0, 4.5]\n";
+    std::fs::write(&minimal, room).unwrap();
+    let got = WorldConfig::from_path(&minimal).unwrap_or_else(|e| panic!("{e}"));
+    let built_in = WorldConfig::default();
+    let whole = Region {
+        min: [0.5, 0.5],
+        max: [7.5, 5.5],
+    };
+    let want = WorldConfig {
+        name: "my-lab".into(),
+        room: Room {
+            width: 8.0,
+            height: 6.0,
+        },
+        walls: vec![Segment::new([4.0, 0.0], [4.0, 4.5])],
+        obstacles: ObstacleRule {
+            count: 0,
+            ..built_in.obstacles
+        },
+        start: whole,
+        goal: whole,
+        ..built_in.clone()
+    };
+    assert_eq!(got, want);
+    assert_eq!(got.obs_spec(), itd3_core::ObsSpec::DEFAULT);
+    let mut w = NavWorld::new(got).unwrap();
+    let mut obs = buf(&w);
+    w.reset(3, &mut obs);
+
+    // Partly given sections; JSON reads the same way.
+    let partial = dir.join("partial.json");
+    let json = r#"{"name": "lab", "room": {"width": 8.0, "height": 6.0},
+        "sensor": {"max_range": 12.0}, "obstacles": {"count": 3},
+        "start": {"min": [1.0, 1.0], "max": [2.0, 2.0]}}"#;
+    std::fs::write(&partial, json).unwrap();
+    let got = WorldConfig::from_path(&partial).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(got.name, "lab");
+    assert_eq!(
+        got.sensor,
+        SensorConfig {
+            max_range: 12.0,
+            ..built_in.sensor
+        }
+    );
+    assert_eq!(
+        got.obstacles,
+        ObstacleRule {
+            count: 3,
+            ..built_in.obstacles
+        }
+    );
+    assert_eq!(got.start.max, [2.0, 2.0]);
+    assert_eq!(got.goal, whole);
+
+    // Defaults are still checked, and unknown fields still refused.
+    let tiny = dir.join("tiny.toml");
+    std::fs::write(&tiny, "[room]\nwidth = 0.3\nheight = 6.0\n").unwrap();
+    let e = WorldConfig::from_path(&tiny).unwrap_err().to_string();
+    assert!(e.contains("`start`") && e.contains("no free space"), "{e}");
+    let typo = dir.join("typo.toml");
+    std::fs::write(&typo, format!("{room}[sensor]\nmax_rang = 5.0\n")).unwrap();
+    let e = WorldConfig::from_path(&typo).unwrap_err().to_string();
+    assert!(e.contains("max_rang"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
 fn err_of(edit: impl FnOnce(&mut WorldConfig)) -> String {
     let mut c = WorldConfig::default();
     edit(&mut c);
