@@ -511,14 +511,21 @@ fn load_world(path: &Option<PathBuf>) -> Result<WorldConfig, RunError> {
 }
 
 /// `world` with its scan binned as the weight file's policy reads it, saying so on stderr when
-/// that differs from the world file's own `sensor.beams`.
+/// that differs from the world file's own `sensor.beams` or `sensor.max_range`.
 fn binned_for(world: &WorldConfig, weights: &[u8]) -> Result<WorldConfig, RunError> {
-    let (binned, own) = world_for_weights(world, weights)?;
-    if let Some(own) = own {
+    let (binned, adapted) = world_for_weights(world, weights)?;
+    if let Some(own) = adapted.beams {
         eprintln!(
             "note: world `{}` says {own} observation bins; its scan is binned into the weight \
              file's {} (as the robot's runtime bins its scan)",
             world.name, binned.sensor.beams
+        );
+    }
+    if let Some(own) = adapted.max_range {
+        eprintln!(
+            "note: world `{}` has a {own} m LiDAR; the weight file's policy clips every return \
+             to its {} m, so the world is simulated at that",
+            world.name, binned.sensor.max_range
         );
     }
     Ok(binned)

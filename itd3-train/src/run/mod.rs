@@ -825,28 +825,44 @@ impl Policy for RuntimePolicy<'_> {
     }
 }
 
+/// What [`world_for_weights`] changed in a world's sensor to feed a weight file's policy.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SensorAdapted {
+    /// The world's own bin count, if its scan is binned into the file's other count.
+    pub beams: Option<usize>,
+    /// The world's own LiDAR range (m), if it reaches farther than the file's: the policy's
+    /// `bin_scan` clips every return to its own range, so the world is simulated at that.
+    pub max_range: Option<f32>,
+}
+
 /// The world as a weight file's policy reads it: the world's LiDAR (its returns per turn,
 /// range, noise, dropout) binned into the file's observation bins, as a robot's runtime bins
-/// its own scan with the file's spec, with the file's observation memory. The bin count and
-/// the memory belong to the policy, not to the room (docs/design.md §1); any other difference of observation spec is still refused by
-/// [`RuntimePolicy::load`]. Returns the world and, if its bins were changed, the world's own
-/// bin count.
+/// its own scan with the file's spec, with the file's observation memory and goal-distance
+/// scale. The bin count, the memory and the goal scale belong to the policy, not to the room
+/// (docs/design.md §1); a LiDAR that reaches farther than the file's range reads, after the
+/// policy's `bin_scan`, as one of the file's range, and is simulated so. Any other difference
+/// of observation spec (a shorter range, other action bounds) is still refused by
+/// [`RuntimePolicy::load`]. Returns the world and what was changed in its sensor.
 pub fn world_for_weights(
     world: &WorldConfig,
     bytes: &[u8],
-) -> Result<(WorldConfig, Option<usize>), RunError> {
+) -> Result<(WorldConfig, SensorAdapted), RunError> {
     let file = itd3_core::weights::WeightFile::decode(bytes)
         .map_err(|e| RunError::Weights(e.to_string()))?;
     let obs = file.header.obs;
     let mut world = world.clone();
-    world.sensor.memory = crate::env::world::MemoryConfig::of(obs.memory);
-    if world.sensor.beams == obs.beams {
-        world.validate()?;
-        return Ok((world, None));
+    let sensor = &mut world.sensor;
+    sensor.memory = crate::env::world::MemoryConfig::of(obs.memory);
+    sensor.goal_distance_scale = obs.goal_distance_scale;
+    let mut adapted = SensorAdapted::default();
+    if sensor.beams != obs.beams {
+        adapted.beams = Some(std::mem::replace(&mut sensor.beams, obs.beams));
     }
-    let own = std::mem::replace(&mut world.sensor.beams, obs.beams);
+    if sensor.max_range > obs.max_range {
+        adapted.max_range = Some(std::mem::replace(&mut sensor.max_range, obs.max_range));
+    }
     world.validate()?;
-    Ok((world, Some(own)))
+    Ok((world, adapted))
 }
 
 /// Evaluates a weight file through the runtime on held-out episodes of a world.
@@ -1126,15 +1142,24 @@ mod tests {
         )
         .unwrap();
         assert_eq!(room.sensor.beams, 24);
-        let (binned, own) = world_for_weights(&room, &bytes).unwrap();
-        assert_eq!(own, Some(24));
+        let (binned, adapted) = world_for_weights(&room, &bytes).unwrap();
+        assert_eq!(
+            adapted,
+            SensorAdapted {
+                beams: Some(24),
+                max_range: None
+            }
+        );
         let mut expected = room.clone();
         expected.sensor.beams = 48;
         assert_eq!(binned, expected);
         assert!(RuntimePolicy::load(&bytes, &room.obs_spec()).is_err());
         let r = evaluate_file(&bytes, &binned, 2, 7).unwrap();
         assert_eq!(r.episodes, 2);
-        assert_eq!(world_for_weights(&binned, &bytes).unwrap(), (binned, None));
+        assert_eq!(
+            world_for_weights(&binned, &bytes).unwrap(),
+            (binned, SensorAdapted::default())
+        );
         let mut one_ray_per_bin = room.clone();
         one_ray_per_bin.sensor.rays = 24;
         assert!(matches!(
@@ -1160,13 +1185,68 @@ mod tests {
         )
         .unwrap();
         assert!(RuntimePolicy::load(&bytes, &room.obs_spec()).is_err());
-        let (traced, own) = world_for_weights(&room, &bytes).unwrap();
-        assert_eq!(own, None);
+        let (traced, adapted) = world_for_weights(&room, &bytes).unwrap();
+        assert_eq!(adapted, SensorAdapted::default());
         assert_eq!(traced.sensor.memory, cfg.world.sensor.memory);
         assert_eq!(evaluate_file(&bytes, &traced, 2, 7).unwrap().episodes, 2);
         // and a memoryless file takes the memory away from a world file that names one
         let plain = weight_file(&agent_without_memory(), &room.obs_spec(), Encoding::F32).unwrap();
         assert_eq!(world_for_weights(&traced, &plain).unwrap().0, room);
+    }
+
+    /// A LiDAR that reaches farther than the weight file's range is simulated at the file's
+    /// range, which is what the policy's `bin_scan` makes of it; a shorter one is refused, and
+    /// the goal-distance scale is the file's.
+    #[test]
+    fn a_longer_range_lidar_reads_as_the_weight_files_range() {
+        use crate::env::world::SensorConfig;
+        use crate::env::Env;
+        let cfg = tiny_config_for_tests();
+        let bytes = weight_file(
+            &agent_without_memory(),
+            &cfg.world.obs_spec(),
+            Encoding::F32,
+        )
+        .unwrap();
+        let mut room = WorldConfig::from_path(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("worlds/office.toml"),
+        )
+        .unwrap();
+        let policy_range = cfg.world.sensor.max_range;
+        room.sensor.max_range = 12.0;
+        room.sensor.goal_distance_scale = 30.0;
+        let (seen, adapted) = world_for_weights(&room, &bytes).unwrap();
+        assert_eq!(adapted.max_range, Some(12.0));
+        assert_eq!(seen.sensor.max_range, policy_range);
+        assert_eq!(
+            seen.sensor.goal_distance_scale,
+            cfg.world.sensor.goal_distance_scale
+        );
+        assert!(RuntimePolicy::load(&bytes, &seen.obs_spec()).is_ok());
+        // The scan of the 12 m LiDAR, binned by the policy's spec, is the simulated one's.
+        let far = NavWorld::new(WorldConfig {
+            sensor: SensorConfig {
+                goal_distance_scale: seen.sensor.goal_distance_scale,
+                ..room.sensor
+            },
+            ..room.clone()
+        })
+        .unwrap();
+        let mut near = NavWorld::new(seen).unwrap();
+        let mut far = far;
+        let (mut a, mut b) = (vec![0.0; obs_dim(&room)], vec![0.0; obs_dim(&room)]);
+        for episode in 0..5 {
+            near.reset(episode, &mut a);
+            far.reset(episode, &mut b);
+            let spec = *near.obs_spec();
+            let mut binned = vec![0.0; spec.beams];
+            spec.bin_scan(&far.scan(), &mut binned).unwrap();
+            assert_eq!(&a[..spec.beams], &binned[..], "episode {episode}");
+        }
+        room.sensor.max_range = policy_range / 2.0;
+        let (short, adapted) = world_for_weights(&room, &bytes).unwrap();
+        assert_eq!(adapted.max_range, None);
+        assert!(RuntimePolicy::load(&bytes, &short.obs_spec()).is_err());
     }
 
     fn agent_without_memory() -> AnyAgent {
