@@ -1199,7 +1199,6 @@ mod tests {
     /// the goal-distance scale is the file's.
     #[test]
     fn a_longer_range_lidar_reads_as_the_weight_files_range() {
-        use crate::env::world::SensorConfig;
         use crate::env::Env;
         let cfg = tiny_config_for_tests();
         let bytes = weight_file(
@@ -1224,16 +1223,8 @@ mod tests {
         );
         assert!(RuntimePolicy::load(&bytes, &seen.obs_spec()).is_ok());
         // The scan of the 12 m LiDAR, binned by the policy's spec, is the simulated one's.
-        let far = NavWorld::new(WorldConfig {
-            sensor: SensorConfig {
-                goal_distance_scale: seen.sensor.goal_distance_scale,
-                ..room.sensor
-            },
-            ..room.clone()
-        })
-        .unwrap();
+        let mut far = NavWorld::new(room.clone()).unwrap();
         let mut near = NavWorld::new(seen).unwrap();
-        let mut far = far;
         let (mut a, mut b) = (vec![0.0; obs_dim(&room)], vec![0.0; obs_dim(&room)]);
         for episode in 0..5 {
             near.reset(episode, &mut a);
