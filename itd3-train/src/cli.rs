@@ -27,8 +27,9 @@ use crate::run::{
     create_run_dir, evaluate_file, export_both, io, obs_dim, read_checkpoint, read_config,
     read_metrics, world_for_weights, write_checkpoint, write_config, write_metrics, Algo, AnyAgent,
     BestPolicy, Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy,
-    DEFAULT_ACTION_SEARCH, DEFAULT_EXPLORATION_NOISE, DEFAULT_GENERATED_SHARE, DEFAULT_MIRROR,
-    DEFAULT_N_STEP, DEFAULT_PROGRESS_METRIC, DEFAULT_VALUE_CLIP_EVERY,
+    DEFAULT_ACTION_SEARCH, DEFAULT_DEAD_END_OFFICES, DEFAULT_EXPLORATION_NOISE,
+    DEFAULT_GENERATED_SHARE, DEFAULT_MIRROR, DEFAULT_N_STEP, DEFAULT_PROGRESS_METRIC,
+    DEFAULT_VALUE_CLIP_EVERY,
 };
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -206,6 +207,10 @@ struct TrainArgs {
     /// paper).
     #[arg(long, default_value_t = DEFAULT_GENERATED_SHARE)]
     generated_share: f32,
+    /// Draw dead-end offices among the procedural rooms too (ours): offices off a corridor,
+    /// each a dead end with one doorway, a fifth kind of room as often as each of the others.
+    #[arg(long, default_value_t = DEFAULT_DEAD_END_OFFICES, action = clap::ArgAction::Set)]
+    dead_end_offices: bool,
     /// Share of training and validation episodes whose goal is drawn the way round: its free
     /// path at least 1.3 times the straight line (a curriculum, ours; 0: goals as they fall).
     #[arg(long, default_value_t = 0.0)]
@@ -374,6 +379,10 @@ struct CompareArgs {
     /// Share of training episodes in procedural rooms (0: the world's own room only).
     #[arg(long, default_value_t = DEFAULT_GENERATED_SHARE)]
     generated_share: f32,
+    /// Draw dead-end offices among every run's procedural rooms (as `train
+    /// --dead-end-offices`).
+    #[arg(long, default_value_t = DEFAULT_DEAD_END_OFFICES, action = clap::ArgAction::Set)]
+    dead_end_offices: bool,
     /// Share of training and validation episodes whose goal is drawn the way round: its free
     /// path at least 1.3 times the straight line (a curriculum, ours; 0: goals as they fall).
     #[arg(long, default_value_t = 0.0)]
@@ -582,6 +591,7 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     cfg.train_generator =
         (args.generated_share != 0.0 || args.detour_share != 0.0).then_some(GeneratorConfig {
             share: args.generated_share,
+            dead_end_offices: args.dead_end_offices,
             detour_share: args.detour_share,
             ..GeneratorConfig::default()
         });
@@ -1151,6 +1161,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         final_episodes: args.final_episodes,
         eval_episodes: args.eval_episodes,
         generated_share: args.generated_share,
+        dead_end_offices: args.dead_end_offices,
         detour_share: args.detour_share,
         progress_metric: args.progress_metric,
         value_clip_every: args.value_clip_every,
@@ -1228,31 +1239,32 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
 }
 
 /// The README section of a comparison: `WORLD-PRESET`, with `-share<S>` when the training mix
-/// is not the default, `-<metric>` when the progress metric is not, `-clip<N>` when the
-/// value clipping's period is not and `-noise<σ>` when the exploration noise is not.
-fn section_label(
-    world: &str,
-    preset: &str,
-    share: f32,
-    metric: ProgressMetric,
-    clip_every: usize,
-    noise: f32,
-    privileged: bool,
-) -> String {
+/// is not the default, `-deadends` / `-nodeadends` when its dead-end offices are not,
+/// `-<metric>` when the progress metric is not, `-clip<N>` when the value clipping's period is
+/// not, `-noise<σ>` when the exploration noise is not and `-privileged` with a privileged
+/// critic.
+fn section_label(world: &str, preset: &str, args: &CompareArgs) -> String {
     let mut label = format!("{world}-{preset}");
-    if share != DEFAULT_GENERATED_SHARE {
-        label += &format!("-share{share}");
+    if args.generated_share != DEFAULT_GENERATED_SHARE {
+        label += &format!("-share{}", args.generated_share);
     }
-    if metric != DEFAULT_PROGRESS_METRIC {
-        label += &format!("-{metric:?}").to_lowercase();
+    if args.dead_end_offices != DEFAULT_DEAD_END_OFFICES {
+        label += if args.dead_end_offices {
+            "-deadends"
+        } else {
+            "-nodeadends"
+        };
     }
-    if clip_every != DEFAULT_VALUE_CLIP_EVERY {
-        label += &format!("-clip{clip_every}");
+    if args.progress_metric != DEFAULT_PROGRESS_METRIC {
+        label += &format!("-{:?}", args.progress_metric).to_lowercase();
     }
-    if noise != DEFAULT_EXPLORATION_NOISE {
-        label += &format!("-noise{noise}");
+    if args.value_clip_every != DEFAULT_VALUE_CLIP_EVERY {
+        label += &format!("-clip{}", args.value_clip_every);
     }
-    if privileged {
+    if args.exploration_noise != DEFAULT_EXPLORATION_NOISE {
+        label += &format!("-noise{}", args.exploration_noise);
+    }
+    if args.privileged_critic {
         label += "-privileged";
     }
     label
@@ -1323,17 +1335,10 @@ fn compare(args: CompareArgs) -> Result<(), RunError> {
     if let Some(readme) = &args.readme {
         // the plot goes next to the README, under docs/results/
         let base = readme.parent().unwrap_or(std::path::Path::new(""));
-        let label = args.section.clone().unwrap_or_else(|| {
-            section_label(
-                &world.name,
-                preset,
-                args.generated_share,
-                args.progress_metric,
-                args.value_clip_every,
-                args.exploration_noise,
-                args.privileged_critic,
-            )
-        });
+        let label = args
+            .section
+            .clone()
+            .unwrap_or_else(|| section_label(&world.name, preset, &args));
         let rel = format!("docs/results/{label}-success.png");
         let target = base.join(&rel);
         if let Some(d) = target.parent() {
@@ -1616,19 +1621,66 @@ mod tests {
                 .td3
                 .privileged_critic
         );
-        let label = |p| {
-            section_label(
-                "office",
-                "compact",
-                0.5,
-                ProgressMetric::Geodesic,
-                0,
-                0.1,
-                p,
-            )
+        let label = |extra: &[&str]| {
+            let cmd = [&["itd3-train", "compare"], extra].concat();
+            let Some(Command::Compare(c)) = parse(&cmd) else {
+                panic!("not a compare command");
+            };
+            section_label("office", "compact", &c)
         };
-        assert_eq!(label(true), "office-compact-privileged");
-        assert_eq!(label(false), "office-compact");
+        assert_eq!(label(&["--privileged-critic"]), "office-compact-privileged");
+        assert_eq!(label(&[]), "office-compact");
+    }
+
+    /// `--dead-end-offices` reaches the run's training mix (and only its training mix: the
+    /// generated test set's generator is not the run's), and a comparison with the other value
+    /// than the default is labelled apart.
+    #[test]
+    fn dead_end_offices_are_passed_on_and_labelled() {
+        let parse = |cmd: &[&str]| Cli::try_parse_from(cmd).expect("parses").command;
+        let mix = |value: &str| {
+            let Some(Command::Train(t)) =
+                parse(&["itd3-train", "train", "--dead-end-offices", value])
+            else {
+                panic!("not a train command");
+            };
+            let cfg = run_config(&t).unwrap();
+            cfg.train_generator
+                .expect("a procedural share")
+                .dead_end_offices
+        };
+        assert!(mix("true"));
+        assert!(!mix("false"));
+        let default = run_config(&TrainArgs::default()).unwrap();
+        assert_eq!(
+            default.train_generator.map(|g| g.dead_end_offices),
+            Some(DEFAULT_DEAD_END_OFFICES)
+        );
+        assert_eq!(
+            RunConfig::new(Algo::Itd3, PresetName::Compact, WorldConfig::default())
+                .train_generator
+                .map(|g| g.dead_end_offices),
+            Some(DEFAULT_DEAD_END_OFFICES)
+        );
+        assert!(!GeneratorConfig::default().dead_end_offices);
+        assert!(
+            Cli::try_parse_from(["itd3-train", "train", "--dead-end-offices", "maybe"]).is_err()
+        );
+        let other = (!DEFAULT_DEAD_END_OFFICES).to_string();
+        let Some(Command::Compare(c)) =
+            parse(&["itd3-train", "compare", "--dead-end-offices", &other])
+        else {
+            panic!("not a compare command");
+        };
+        let want = if DEFAULT_DEAD_END_OFFICES {
+            "-nodeadends"
+        } else {
+            "-deadends"
+        };
+        assert_eq!(
+            section_label("office", "compact", &c),
+            format!("office-compact{want}")
+        );
     }
 
     /// A directory holding a run of another recipe is refused, not reported as this
@@ -1676,6 +1728,7 @@ mod tests {
         };
         assert_eq!(c.steps, t.steps);
         assert_eq!(c.generated_share, t.generated_share);
+        assert_eq!(c.dead_end_offices, t.dead_end_offices);
         assert_eq!(c.detour_share, t.detour_share);
         assert_eq!(c.progress_metric, t.progress_metric);
         assert_eq!(c.value_clip_every, t.value_clip_every);

@@ -39,6 +39,11 @@ use crate::run::export::{weight_file, Exportable};
 /// (docs/design.md §1).
 pub const DEFAULT_GENERATED_SHARE: f32 = 0.5;
 
+/// Whether a run's procedural rooms include dead-end offices (offices off a corridor, each a
+/// dead end, as in `office.toml`) unless it says otherwise (`train_generator.dead_end_offices`,
+/// ours; docs/design.md §1; the README measures it).
+pub const DEFAULT_DEAD_END_OFFICES: bool = false;
+
 /// How a run's progress reward measures the goal distance unless it says otherwise: along the
 /// free path (docs/design.md §1); `straight` is the paper's reading.
 pub const DEFAULT_PROGRESS_METRIC: ProgressMetric = ProgressMetric::Geodesic;
@@ -204,6 +209,7 @@ impl RunConfig {
             world,
             train_generator: Some(GeneratorConfig {
                 share: DEFAULT_GENERATED_SHARE,
+                dead_end_offices: DEFAULT_DEAD_END_OFFICES,
                 ..GeneratorConfig::default()
             }),
         }
