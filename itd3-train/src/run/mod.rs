@@ -35,14 +35,16 @@ use crate::rl::td3::Td3;
 use crate::rl::train::{LoopState, MetricsRow, TrainConfig};
 use crate::run::export::{weight_file, Exportable};
 
-/// Share of training (and validation) episodes in procedural rooms unless a run says otherwise
-/// (docs/design.md §1).
-pub const DEFAULT_GENERATED_SHARE: f32 = 0.5;
+/// Share of training (and validation) episodes in procedural rooms unless a run says otherwise:
+/// 0.625, so that with the dead-end offices each of the other four kinds keeps the eighth of
+/// all episodes it had at 0.5 without them (docs/design.md §1; runs before it had 0.5).
+pub const DEFAULT_GENERATED_SHARE: f32 = 0.625;
 
 /// Whether a run's procedural rooms include dead-end offices (offices off a corridor, each a
 /// dead end, as in `office.toml`) unless it says otherwise (`train_generator.dead_end_offices`,
-/// ours; docs/design.md §1; the README measures it).
-pub const DEFAULT_DEAD_END_OFFICES: bool = false;
+/// ours; docs/design.md §1). Measured in the README over three seeds of ITD3 and of TD3, with
+/// the share at 0.625: `office` 77.8 → 84.9 % for ITD3, every other room at the bar.
+pub const DEFAULT_DEAD_END_OFFICES: bool = true;
 
 /// How a run's progress reward measures the goal distance unless it says otherwise: along the
 /// free path (docs/design.md §1); `straight` is the paper's reading.
