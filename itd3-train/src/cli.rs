@@ -1717,6 +1717,33 @@ mod tests {
         let _ = std::fs::remove_dir_all(&out);
     }
 
+    /// The default command, and `train --algo td3`, are the runs the shipped compact files came
+    /// from (README "What the main command does"): their configurations equal the kept run
+    /// directories', field for field (so a change of default that would break that claim fails
+    /// here), and `weights/` holds those runs' weight files, byte for byte.
+    #[test]
+    fn the_default_commands_are_the_shipped_files_runs() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let itd3 = TrainArgs::default();
+        let td3 = TrainArgs {
+            algo: Algo::Td3,
+            ..TrainArgs::default()
+        };
+        for (args, run, name) in [
+            (itd3, "runs-deo625-itd3/itd3-seed0", "itd3-compact"),
+            (td3, "runs-deo625-td3/td3-seed0", "td3-compact"),
+        ] {
+            let dir = root.join("docs/results").join(run);
+            let kept = read_config(&dir.join("config.toml")).expect(run);
+            assert_eq!(run_config(&args).unwrap(), kept, "{run}");
+            let read = |p: PathBuf| std::fs::read(&p).unwrap_or_else(|e| panic!("{p:?}: {e}"));
+            for (ours, shipped) in [("policy.itd3", "f32"), ("policy-int8.itd3", "int8")] {
+                let file = root.join(format!("weights/{name}-{shipped}.itd3"));
+                assert!(read(dir.join(ours)) == read(file), "{run}/{ours}");
+            }
+        }
+    }
+
     /// A comparison's runs are, by default, the default command's: same steps, same mix.
     #[test]
     fn compare_defaults_to_the_train_recipe() {
