@@ -87,6 +87,13 @@ impl<'a, const N: usize> Policy<'a, N> {
     /// features read as 0, extra ones are ignored, NaN reads as 0 and values are clamped to
     /// `[-1, 1]` (the range every feature has).
     pub fn act(&mut self, obs: &[f32]) -> Action {
+        self.act_observing(obs, |_, _| {})
+    }
+
+    /// [`Self::act`], handing `observe(i, x)` the input `x` of layer `i` (weight-file order)
+    /// just before the layer runs: the inputs the trainer's calibrated int8 export fits each
+    /// layer's rounding to. [`Self::act`] is this with an observer that does nothing.
+    pub fn act_observing(&mut self, obs: &[f32], mut observe: impl FnMut(usize, &[f32])) -> Action {
         let n = self.model.obs_dim;
         let act_floats = self.model.activation_floats();
         if let Some(dst) = self.scratch.get_mut(act_floats..act_floats + n) {
@@ -95,7 +102,7 @@ impl<'a, const N: usize> Policy<'a, N> {
                 *d = clamp_unit(v);
             }
         }
-        self.run()
+        self.run(&mut observe)
     }
 
     /// Builds the observation from raw sensors with the `itd3-core` pipeline (any beam count,
@@ -118,7 +125,7 @@ impl<'a, const N: usize> Policy<'a, N> {
             None => false,
         };
         if built {
-            self.run()
+            self.run(&mut |_, _| {})
         } else {
             Action::default()
         }
@@ -126,8 +133,8 @@ impl<'a, const N: usize> Policy<'a, N> {
 
     /// The network on the observation at the end of the scratch; the stop action if the
     /// output is not finite (or, unreachably after validation, the scratch does not fit).
-    fn run(&mut self) -> Action {
-        let normalized = self.forward().unwrap_or([0.0; 2]);
+    fn run(&mut self, observe: &mut impl FnMut(usize, &[f32])) -> Action {
+        let normalized = self.forward(observe).unwrap_or([0.0; 2]);
         Action {
             normalized,
             velocity: self.obs_spec.bounds.scale(normalized),
@@ -135,7 +142,7 @@ impl<'a, const N: usize> Policy<'a, N> {
     }
 
     /// The layers in order; every slice is carved without a panicking operation.
-    fn forward(&mut self) -> Option<[f32; 2]> {
+    fn forward(&mut self, observe: &mut impl FnMut(usize, &[f32])) -> Option<[f32; 2]> {
         let Self {
             model,
             layers: l,
@@ -151,11 +158,11 @@ impl<'a, const N: usize> Policy<'a, N> {
             Arch::Td3 => {
                 // scratch: a (h) | b (h) | out (m)
                 let (a, b) = (carve(&mut acts, h)?, carve(&mut acts, h)?);
-                layer(&l[0], obs, a);
+                layer(&l[0], 0, obs, a, observe);
                 relu(a);
-                layer(&l[1], a, b);
+                layer(&l[1], 1, a, b, observe);
                 relu(b);
-                layer(&l[2], b, acts);
+                layer(&l[2], 2, b, acts, observe);
                 acts
             }
             Arch::Itd3 => {
@@ -163,24 +170,24 @@ impl<'a, const N: usize> Policy<'a, N> {
                 let (z, cat) = (carve(&mut acts, d)?, carve(&mut acts, h + d)?);
                 let (a, b) = (carve(&mut acts, h)?, carve(&mut acts, h)?);
                 // encoder: z = AvgL1Norm(W3 relu(W2 relu(W1 s)))
-                layer(&l[0], obs, a);
+                layer(&l[0], 0, obs, a, observe);
                 relu(a);
-                layer(&l[1], a, b);
+                layer(&l[1], 1, a, b, observe);
                 relu(b);
-                layer(&l[2], b, z);
+                layer(&l[2], 2, b, z, observe);
                 math::avg_l1_norm(z);
                 // actor: tanh(A3 relu(A2 relu(A1 [AvgL1Norm(A0 s), z])))
                 let (head, tail) = cat.split_at_mut_checked(h)?;
-                layer(&l[3], obs, head);
+                layer(&l[3], 3, obs, head, observe);
                 math::avg_l1_norm(head);
                 for (t, &zv) in tail.iter_mut().zip(z.iter()) {
                     *t = zv;
                 }
-                layer(&l[4], cat, a);
+                layer(&l[4], 4, cat, a, observe);
                 relu(a);
-                layer(&l[5], a, b);
+                layer(&l[5], 5, a, b, observe);
                 relu(b);
-                layer(&l[6], b, acts);
+                layer(&l[6], 6, b, acts, observe);
                 acts
             }
         };
@@ -202,10 +209,17 @@ fn carve<'s>(rest: &mut &'s mut [f32], n: usize) -> Option<&'s mut [f32]> {
     Some(head)
 }
 
-/// A layer if present (always, after validation).
+/// Layer `i` if present (always, after validation), its input shown to `observe` first.
 #[inline(always)]
-fn layer(l: &Option<DenseLayer<'_>>, x: &[f32], y: &mut [f32]) {
+fn layer(
+    l: &Option<DenseLayer<'_>>,
+    i: usize,
+    x: &[f32],
+    y: &mut [f32],
+    observe: &mut impl FnMut(usize, &[f32]),
+) {
     if let Some(l) = l {
+        observe(i, x);
         dense(l, x, y);
     }
 }
@@ -247,6 +261,25 @@ mod tests {
         // short and long observations are padded or cut
         assert!(p.act(&[]).normalized.iter().all(|v| v.is_finite()));
         assert!(p.act(&[0.5; 100]).normalized.iter().all(|v| v.is_finite()));
+    }
+
+    #[test]
+    fn the_observer_sees_every_layer_input_once_in_order() {
+        for model in [MODEL, ModelSpec::new(Arch::Td3, Preset::Compact, 29)] {
+            let mut p =
+                Policy::<'static, { scratch_floats(&MODEL) }>::new(file(&model, 1.0)).unwrap();
+            let obs: Vec<f32> = (0..29).map(|i| (i as f32 * 0.37).sin()).collect();
+            let mut seen = Vec::new();
+            let a = p.act_observing(&obs, |i, x| seen.push((i, x.to_vec())));
+            assert_eq!(a, p.act(&obs));
+            let order: Vec<usize> = seen.iter().map(|(i, _)| *i).collect();
+            assert_eq!(order, (0..model.layer_count()).collect::<Vec<_>>());
+            for (i, x) in &seen {
+                assert_eq!(x.len(), model.layer(*i).inp, "layer {i}");
+            }
+            // the first layer reads the observation as the runtime clamps it
+            assert_eq!(seen[0].1, obs);
+        }
     }
 
     #[test]

@@ -24,9 +24,9 @@ use crate::rl::seeds::EpisodeSet;
 use crate::rl::train::{LoopState, MetricsRow, Trainer};
 use crate::run::export::weight_file;
 use crate::run::{
-    create_run_dir, evaluate_file, export_both, io, obs_dim, read_checkpoint, read_config,
-    read_metrics, world_for_weights, write_checkpoint, write_config, write_metrics, Algo, AnyAgent,
-    BestPolicy, Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy,
+    calibrated_int8_of, create_run_dir, evaluate_file, export_both, io, obs_dim, read_checkpoint,
+    read_config, read_metrics, world_for_weights, write_checkpoint, write_config, write_metrics,
+    Algo, AnyAgent, BestPolicy, Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy,
     DEFAULT_ACTION_SEARCH, DEFAULT_DEAD_END_OFFICES, DEFAULT_EXPLORATION_NOISE,
     DEFAULT_GENERATED_SHARE, DEFAULT_MIRROR, DEFAULT_N_STEP, DEFAULT_PROGRESS_METRIC,
     DEFAULT_VALUE_CLIP_EVERY,
@@ -74,6 +74,8 @@ enum Command {
     Eval(EvalArgs),
     /// Write a weight file from a run's checkpoint.
     Export(ExportArgs),
+    /// Write the calibrated int8 file of a run's f32 weight file (its kept policy, say).
+    Quantize(QuantizeArgs),
     /// Train several algorithms over several seeds and compare them.
     Compare(CompareArgs),
     /// Copy a finished run's weight files into weights/ with metadata, and regenerate
@@ -335,11 +337,26 @@ struct EvalArgs {
 }
 
 #[derive(Args)]
+struct QuantizeArgs {
+    /// The f32 weight file (`policy.itd3` of a run directory, say).
+    #[arg(long)]
+    weights: PathBuf,
+    /// Run directory whose `config.toml` gives the training world and validation episodes
+    /// the rounding is calibrated on (`docs/design.md` §5).
+    #[arg(long)]
+    run: PathBuf,
+    /// Output int8 weight file.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(Args)]
 struct ExportArgs {
     /// Run directory holding checkpoint.bin.
     #[arg(long)]
     checkpoint: PathBuf,
-    /// Write int8 weights with per-row scales instead of f32.
+    /// Write int8 weights with per-row scales instead of f32, their rounding calibrated on the
+    /// run's validation episodes (`docs/design.md` §5).
     #[arg(long)]
     int8: bool,
     /// Output weight file.
@@ -547,6 +564,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Some(Command::Train(a)) => train(a).map(|_| ()),
         Some(Command::Eval(a)) => eval(a),
         Some(Command::Export(a)) => export(a),
+        Some(Command::Quantize(a)) => quantize(a),
         Some(Command::Compare(a)) => compare(a),
         Some(Command::Ship(a)) => ship(a),
         Some(Command::Upgrade(a)) => upgrade(a),
@@ -786,7 +804,7 @@ fn finish_run(
     wall: f64,
 ) -> Result<EvalReport, RunError> {
     let obs = cfg.world.obs_spec();
-    export_both(agent, &obs, dir)?;
+    export_both(agent, cfg, dir)?;
     let n = cfg.final_eval_episodes;
     let read = |e| {
         std::fs::read(dir.weights(e)).map_err(|source| RunError::Io {
@@ -1110,13 +1128,13 @@ fn export(args: ExportArgs) -> Result<(), RunError> {
     let mut agent = AnyAgent::new(&ck.config, obs_dim(&ck.config.world));
     agent.restore(ck.agent).map_err(RunError::Run)?;
     agent.swap_deployed();
-    let enc = if args.int8 {
-        Encoding::Int8
-    } else {
-        Encoding::F32
-    };
-    let bytes = weight_file(&agent, &ck.config.world.obs_spec(), enc)
+    let f32_file = weight_file(&agent, &ck.config.world.obs_spec(), Encoding::F32)
         .map_err(|e| RunError::Weights(e.to_string()))?;
+    let (enc, bytes) = if args.int8 {
+        (Encoding::Int8, calibrated_int8_of(&f32_file, &ck.config)?)
+    } else {
+        (Encoding::F32, f32_file)
+    };
     crate::run::write_atomic(&args.out, &bytes)?;
     out!(
         "wrote {} ({} bytes, {:?})",
@@ -1124,6 +1142,15 @@ fn export(args: ExportArgs) -> Result<(), RunError> {
         bytes.len(),
         enc
     );
+    Ok(())
+}
+
+fn quantize(args: QuantizeArgs) -> Result<(), RunError> {
+    let cfg = read_config(&RunDir(args.run.clone()).config())?;
+    let f32_file = std::fs::read(&args.weights).map_err(io("cannot read", &args.weights))?;
+    let bytes = calibrated_int8_of(&f32_file, &cfg)?;
+    crate::run::write_atomic(&args.out, &bytes)?;
+    out!("wrote {} ({} bytes, Int8)", args.out.display(), bytes.len());
     Ok(())
 }
 
@@ -1720,7 +1747,8 @@ mod tests {
     /// The default command, and `train --algo td3`, are the runs the shipped compact files came
     /// from (README "What the main command does"): their configurations equal the kept run
     /// directories', field for field (so a change of default that would break that claim fails
-    /// here), and `weights/` holds those runs' weight files, byte for byte.
+    /// here), and `weights/` holds those runs' weight files, byte for byte, the int8 one calibrated
+    /// from the f32 one as the export does.
     #[test]
     fn the_default_commands_are_the_shipped_files_runs() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
@@ -1741,6 +1769,12 @@ mod tests {
                 let file = root.join(format!("weights/{name}-{shipped}.itd3"));
                 assert!(read(dir.join(ours)) == read(file), "{run}/{ours}");
             }
+            // and the int8 file is what the run's export makes of its f32 file
+            let int8 = calibrated_int8_of(&read(dir.join("policy.itd3")), &kept).unwrap();
+            assert!(
+                int8 == read(dir.join("policy-int8.itd3")),
+                "{run}: calibrated int8"
+            );
         }
     }
 

@@ -70,63 +70,118 @@ fn le_bytes(values: &[f32]) -> Vec<u8> {
     values.iter().flat_map(|v| v.to_le_bytes()).collect()
 }
 
+/// One dense layer already quantised: what [`encode_int8`] stores for it.
+#[derive(Clone, Copy, Debug)]
+pub struct Int8Layer<'a> {
+    /// `(out, inp)` row-major int8 weights; row `r` stands for `scales[r] · values[r]`.
+    pub values: &'a [i8],
+    /// `out` per-row scales.
+    pub scales: &'a [f32],
+    /// `out` biases.
+    pub bias: &'a [f32],
+}
+
 /// Encodes the inference layers of a model (in `ModelSpec::layer_name` order) as a weight file,
-/// quantising weights for [`Encoding::Int8`]; the result is decoded once as a self-check.
+/// quantising weights for [`Encoding::Int8`] row by row with [`quantize_row`]; the result is
+/// decoded once as a self-check.
 pub fn encode(
     model: &ModelSpec,
     obs: &ObsSpec,
     encoding: Encoding,
     layers: &[LayerParams<'_>],
 ) -> Result<Vec<u8>, WeightError> {
-    if layers.len() != model.layer_count() {
-        return Err(WeightError::LayerMismatch {
-            index: layers.len(),
-        });
+    check_layer_count(model, layers.len())?;
+    match encoding {
+        Encoding::F32 => {
+            let mut owned = Vec::new();
+            for (i, p) in layers.iter().enumerate() {
+                let shape = model.layer(i);
+                if p.weight.len() != shape.out * shape.inp || p.bias.len() != shape.out {
+                    return Err(WeightError::LayerMismatch { index: i });
+                }
+                let name = model.layer_name(i);
+                let (rows, cols) = (shape.out as u32, shape.inp as u32);
+                let w = le_bytes(p.weight);
+                owned.push((format!("{name}.weight"), DType::F32, rows, cols, w));
+                let b = le_bytes(p.bias);
+                owned.push((format!("{name}.bias"), DType::F32, rows, 1, b));
+            }
+            frame(model, obs, Encoding::F32, &owned)
+        }
+        Encoding::Int8 => {
+            let mut quantised = Vec::with_capacity(layers.len());
+            for (i, p) in layers.iter().enumerate() {
+                let inp = model.layer(i).inp;
+                let mut values = alloc::vec![0i8; p.weight.len()];
+                let scales: Vec<f32> = p
+                    .weight
+                    .chunks(inp.max(1))
+                    .zip(values.chunks_mut(inp.max(1)))
+                    .map(|(row, q)| quantize_row(row, q))
+                    .collect();
+                quantised.push((values, scales));
+            }
+            let int8: Vec<Int8Layer<'_>> = quantised
+                .iter()
+                .zip(layers)
+                .map(|((values, scales), p)| Int8Layer {
+                    values,
+                    scales,
+                    bias: p.bias,
+                })
+                .collect();
+            encode_int8(model, obs, &int8)
+        }
     }
-    // (name, dtype, rows, cols, bytes) for every tensor, owned until framing.
-    let mut owned: Vec<(String, DType, u32, u32, Vec<u8>)> = Vec::new();
+}
+
+/// Encodes already-quantised layers (in `ModelSpec::layer_name` order) as an
+/// [`Encoding::Int8`] weight file, each row's values and scale as given; the result is decoded
+/// once as a self-check.
+pub fn encode_int8(
+    model: &ModelSpec,
+    obs: &ObsSpec,
+    layers: &[Int8Layer<'_>],
+) -> Result<Vec<u8>, WeightError> {
+    check_layer_count(model, layers.len())?;
+    let mut owned = Vec::new();
     for (i, p) in layers.iter().enumerate() {
         let shape = model.layer(i);
-        if p.weight.len() != shape.out * shape.inp || p.bias.len() != shape.out {
+        if p.values.len() != shape.out * shape.inp
+            || p.scales.len() != shape.out
+            || p.bias.len() != shape.out
+        {
             return Err(WeightError::LayerMismatch { index: i });
         }
         let name = model.layer_name(i);
         let (rows, cols) = (shape.out as u32, shape.inp as u32);
-        match encoding {
-            Encoding::F32 => {
-                owned.push((
-                    format!("{name}.weight"),
-                    DType::F32,
-                    rows,
-                    cols,
-                    le_bytes(p.weight),
-                ));
-            }
-            Encoding::Int8 => {
-                let mut q = alloc::vec![0i8; p.weight.len()];
-                let mut scales = Vec::with_capacity(shape.out);
-                for (row, qrow) in p.weight.chunks(shape.inp).zip(q.chunks_mut(shape.inp)) {
-                    scales.push(quantize_row(row, qrow));
-                }
-                let values = q.iter().map(|v| *v as u8).collect();
-                owned.push((format!("{name}.weight"), DType::I8, rows, cols, values));
-                owned.push((
-                    format!("{name}.scale"),
-                    DType::F32,
-                    rows,
-                    1,
-                    le_bytes(&scales),
-                ));
-            }
-        }
-        owned.push((
-            format!("{name}.bias"),
-            DType::F32,
-            rows,
-            1,
-            le_bytes(p.bias),
-        ));
+        let values = p.values.iter().map(|v| *v as u8).collect();
+        owned.push((format!("{name}.weight"), DType::I8, rows, cols, values));
+        let scales = le_bytes(p.scales);
+        owned.push((format!("{name}.scale"), DType::F32, rows, 1, scales));
+        let bias = le_bytes(p.bias);
+        owned.push((format!("{name}.bias"), DType::F32, rows, 1, bias));
     }
+    frame(model, obs, Encoding::Int8, &owned)
+}
+
+/// The error for `given` layers where the model has another count.
+fn check_layer_count(model: &ModelSpec, given: usize) -> Result<(), WeightError> {
+    if given == model.layer_count() {
+        Ok(())
+    } else {
+        Err(WeightError::LayerMismatch { index: given })
+    }
+}
+
+/// Frames `(name, dtype, rows, cols, bytes)` tensors under the header of `model`, `obs` and
+/// `encoding`, and decodes the result once as a self-check.
+fn frame(
+    model: &ModelSpec,
+    obs: &ObsSpec,
+    encoding: Encoding,
+    owned: &[(String, DType, u32, u32, Vec<u8>)],
+) -> Result<Vec<u8>, WeightError> {
     let tensors: Vec<Tensor<'_>> = owned
         .iter()
         .map(|(name, dtype, rows, cols, data)| Tensor {

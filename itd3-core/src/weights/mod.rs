@@ -34,7 +34,7 @@ mod encode;
 
 pub use crc::crc32;
 #[cfg(any(feature = "alloc", test))]
-pub use encode::{encode, encode_raw, synthetic, upgrade, LayerParams};
+pub use encode::{encode, encode_int8, encode_raw, synthetic, upgrade, Int8Layer, LayerParams};
 pub use error::WeightError;
 
 use serde::{Deserialize, Serialize};

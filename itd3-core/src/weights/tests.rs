@@ -153,6 +153,60 @@ fn int8_round_trip_within_half_a_step() {
 }
 
 #[test]
+fn int8_layers_given_are_stored_as_given() {
+    let (model, obs) = small_model(Arch::Itd3);
+    let p = params(&model);
+    // quantised by hand with `quantize_row`, the file is `encode`'s byte for byte
+    let quantised: Vec<(Vec<i8>, Vec<f32>)> = p
+        .iter()
+        .enumerate()
+        .map(|(i, (w, _))| {
+            let inp = model.layer(i).inp;
+            let mut q = alloc::vec![0i8; w.len()];
+            let s = w
+                .chunks(inp)
+                .zip(q.chunks_mut(inp))
+                .map(|(r, q)| crate::math::quantize_row(r, q))
+                .collect();
+            (q, s)
+        })
+        .collect();
+    let layers: Vec<Int8Layer<'_>> = quantised
+        .iter()
+        .zip(&p)
+        .map(|((values, scales), (_, bias))| Int8Layer {
+            values,
+            scales,
+            bias,
+        })
+        .collect();
+    let bytes = encode_int8(&model, &obs, &layers).unwrap();
+    assert_eq!(bytes, file(Arch::Itd3, Encoding::Int8).0);
+    // other values and scales are kept exactly
+    let values: Vec<i8> = quantised[2].0.iter().map(|v| v.saturating_sub(3)).collect();
+    let scales = alloc::vec![0.125f32; model.layer(2).out];
+    let mut edited = layers.clone();
+    edited[2].values = &values;
+    edited[2].scales = &scales;
+    let bytes = encode_int8(&model, &obs, &edited).unwrap();
+    let wf = WeightFile::decode(&bytes).unwrap();
+    let LayerWeights::Int8 {
+        values: v,
+        scales: s,
+    } = wf.layer(2).unwrap().weights
+    else {
+        panic!("int8 file gave f32 weights")
+    };
+    assert_eq!((v, s), (&values[..], &scales[..]));
+    // a layer of the wrong shape is refused with its index
+    edited[4].scales = &scales[..1];
+    assert_eq!(
+        encode_int8(&model, &obs, &edited).unwrap_err(),
+        WeightError::LayerMismatch { index: 4 }
+    );
+}
+
+#[test]
 fn decode_expecting_refuses_other_specs() {
     let (bytes, _) = file(Arch::Itd3, Encoding::F32);
     let (model, obs) = small_model(Arch::Itd3);

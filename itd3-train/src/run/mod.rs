@@ -13,6 +13,7 @@
 //! ```
 
 pub mod export;
+pub mod quantize;
 
 use std::fs;
 use std::io::Write;
@@ -803,7 +804,7 @@ pub fn write_metrics(path: &Path, rows: &[MetricsRow]) -> Result<(), RunError> {
 
 /// Floats of runtime scratch the trainer's evaluation allows: any preset up to widths of about
 /// 1,000 fits.
-const EVAL_SCRATCH: usize = 8192;
+pub(crate) const EVAL_SCRATCH: usize = 8192;
 
 /// A weight file evaluated through `itd3-embedded`, the code that runs on the robot.
 pub struct RuntimePolicy<'a> {
@@ -891,13 +892,29 @@ pub fn evaluate_file(
     ))
 }
 
-/// Exports an agent's policy in both encodings into the run directory.
-pub fn export_both(agent: &AnyAgent, obs: &ObsSpec, dir: &RunDir) -> Result<(), RunError> {
-    for enc in [Encoding::F32, Encoding::Int8] {
-        let bytes = weight_file(agent, obs, enc).map_err(|e| RunError::Weights(e.to_string()))?;
-        write_atomic(&dir.weights(enc), &bytes)?;
-    }
-    Ok(())
+/// Exports an agent's policy into the run directory: f32, and int8 calibrated on the f32
+/// policy's own validation episodes of the run's training world ([`calibrated_int8_of`]).
+pub fn export_both(agent: &AnyAgent, cfg: &RunConfig, dir: &RunDir) -> Result<(), RunError> {
+    let f32_file = weight_file(agent, &cfg.world.obs_spec(), Encoding::F32)
+        .map_err(|e| RunError::Weights(e.to_string()))?;
+    write_atomic(&dir.weights(Encoding::F32), &f32_file)?;
+    write_atomic(
+        &dir.weights(Encoding::Int8),
+        &calibrated_int8_of(&f32_file, cfg)?,
+    )
+}
+
+/// The int8 file of a run's f32 weight file, its rounding fitted to the f32 policy's
+/// observations over the first [`quantize::CALIBRATION_EPISODES`] validation episodes of the
+/// run's training world (`docs/design.md` §5).
+pub fn calibrated_int8_of(f32_file: &[u8], cfg: &RunConfig) -> Result<Vec<u8>, RunError> {
+    let observations = quantize::calibration_observations(
+        f32_file,
+        &cfg.training_world(),
+        cfg.train.seed,
+        quantize::CALIBRATION_EPISODES,
+    )?;
+    quantize::calibrated_int8(f32_file, &observations)
 }
 
 /// The observation dimension of a world.
