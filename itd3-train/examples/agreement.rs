@@ -8,6 +8,8 @@
 //!
 //! `cargo run -p itd3-train --release --example agreement -- A.itd3 B.itd3 WORLD... [--episodes N]`
 //! (a world is a file or `default` / `generated`). A probe, not a test.
+mod probe;
+
 use itd3_train::env::world::{NavWorld, WorldConfig};
 use itd3_train::env::{Env, Outcome};
 use itd3_train::rl::agent::Policy;
@@ -33,15 +35,8 @@ fn successes(env: &mut NavWorld, policy: &mut RuntimePolicy<'_>, episodes: u64) 
 }
 
 fn main() {
-    let mut args: Vec<String> = std::env::args().skip(1).collect();
-    let mut episodes = 1000u64;
-    if let Some(i) = args.iter().position(|a| a == "--episodes") {
-        episodes = args
-            .get(i + 1)
-            .and_then(|s| s.parse().ok())
-            .expect("--episodes N");
-        args.drain(i..i + 2);
-    }
+    let (args, episodes) = probe::args_and_episodes();
+    let episodes = episodes as u64;
     let [a_path, b_path, worlds @ ..] = &args[..] else {
         panic!("usage: A.itd3 B.itd3 WORLD...");
     };

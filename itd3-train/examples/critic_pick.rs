@@ -7,6 +7,8 @@
 //! `cargo run -p itd3-train --release --example critic_pick -- RUN_DIR WORLD... [--episodes N]`
 //! (a world is a file or `default` / `generated`; the run directory must hold its
 //! `checkpoint.bin`). A probe, not a controller: the runtime has no critics.
+mod probe;
+
 use faer::Par;
 use itd3_train::env::world::{NavWorld, WorldConfig};
 use itd3_train::nn::MlpTape;
@@ -74,15 +76,7 @@ impl Policy for CriticPick<'_> {
 }
 
 fn main() {
-    let mut args: Vec<String> = std::env::args().skip(1).collect();
-    let mut episodes = 1000;
-    if let Some(i) = args.iter().position(|a| a == "--episodes") {
-        episodes = args
-            .get(i + 1)
-            .and_then(|s| s.parse().ok())
-            .expect("--episodes N");
-        args.drain(i..i + 2);
-    }
+    let (args, episodes) = probe::args_and_episodes();
     let (run, worlds) = args.split_first().expect("RUN_DIR WORLD...");
     let ck = read_checkpoint(&RunDir(run.into()).checkpoint()).expect("checkpoint");
     let best = ck.best.expect("a kept policy");

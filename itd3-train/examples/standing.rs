@@ -6,6 +6,8 @@
 //! `cargo run -p itd3-train --release --example standing -- policy.itd3 WORLD... [--episodes N]`
 //! (a world is a file or `default` / `generated`). Actions are normalised: linear −1 is
 //! standing, angular ±1 is the full turn rate.
+mod probe;
+
 use itd3_train::env::world::{NavWorld, WorldConfig};
 use itd3_train::env::{Env, Outcome};
 use itd3_train::report::failures::{timeout_cause, Cause};
@@ -17,15 +19,7 @@ use itd3_train::run::{world_for_weights, RuntimePolicy};
 const WINDOW: usize = 100;
 
 fn main() {
-    let mut args: Vec<String> = std::env::args().skip(1).collect();
-    let mut episodes = 1000;
-    if let Some(i) = args.iter().position(|a| a == "--episodes") {
-        episodes = args
-            .get(i + 1)
-            .and_then(|s| s.parse().ok())
-            .expect("--episodes N");
-        args.drain(i..i + 2);
-    }
+    let (args, episodes) = probe::args_and_episodes();
     let (path, worlds) = args.split_first().expect("policy.itd3 WORLD...");
     let bytes = std::fs::read(path).expect("read the weight file");
     println!("| world | standing | still | back and forth | one way | mean linear action | mean abs turn |");

@@ -5,6 +5,8 @@
 //! `cargo run -p itd3-train --release --example unstick -- policy.itd3 WORLD... [--episodes N]`
 //! (a world is a file or `default` / `generated`). A probe, not a controller: the policy is
 //! what ships.
+mod probe;
+
 use itd3_train::env::world::{NavWorld, WorldConfig};
 use itd3_train::rl::agent::Policy;
 use itd3_train::rl::eval::evaluate;
@@ -50,15 +52,7 @@ impl Policy for Probed<'_> {
 }
 
 fn main() {
-    let mut args: Vec<String> = std::env::args().skip(1).collect();
-    let mut episodes = 1000;
-    if let Some(i) = args.iter().position(|a| a == "--episodes") {
-        episodes = args
-            .get(i + 1)
-            .and_then(|s| s.parse().ok())
-            .expect("--episodes N");
-        args.drain(i..i + 2);
-    }
+    let (args, episodes) = probe::args_and_episodes();
     let (path, worlds) = args.split_first().expect("policy.itd3 WORLD...");
     let bytes = std::fs::read(path).expect("read the weight file");
     println!("| world | as is | turn when standing | action noise 0.1 |");
