@@ -277,7 +277,7 @@ mod tests {
             for (i, x) in &seen {
                 assert_eq!(x.len(), model.layer(*i).inp, "layer {i}");
             }
-            // the first layer reads the observation as the runtime clamps it
+            // the first layer reads the observation (inside [-1, 1], so unclamped)
             assert_eq!(seen[0].1, obs);
         }
     }

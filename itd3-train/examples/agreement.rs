@@ -55,21 +55,24 @@ fn main() {
         let mut obs = vec![0.0; env.obs_dim()];
         let (mut x, mut y) = ([0.0f32; 2], [0.0f32; 2]);
         let mut diffs = Vec::new();
-        for k in 0..episodes {
-            env.reset(EpisodeSet::Test(0).episode(k), &mut obs);
-            loop {
-                pa.act(&obs, &mut x);
-                pb.act(&obs, &mut y);
-                diffs.push((x[0] - y[0]).abs().max((x[1] - y[1]).abs()));
-                if env.step(&x, &mut obs).outcome != Outcome::Running {
-                    break;
+        // A drives: its outcomes come with the differences
+        let sa: Vec<bool> = (0..episodes)
+            .map(|k| {
+                env.reset(EpisodeSet::Test(0).episode(k), &mut obs);
+                loop {
+                    pa.act(&obs, &mut x);
+                    pb.act(&obs, &mut y);
+                    diffs.push((x[0] - y[0]).abs().max((x[1] - y[1]).abs()));
+                    match env.step(&x, &mut obs).outcome {
+                        Outcome::Running => continue,
+                        outcome => break outcome == Outcome::Goal,
+                    }
                 }
-            }
-        }
+            })
+            .collect();
         diffs.sort_by(f32::total_cmp);
         let at = |q: f64| diffs[((diffs.len() - 1) as f64 * q) as usize];
         let mean = diffs.iter().sum::<f32>() / diffs.len() as f32;
-        let sa = successes(&mut env, &mut pa, episodes);
         let sb = successes(&mut env, &mut pb, episodes);
         let lost = sa.iter().zip(&sb).filter(|(a, b)| **a && !**b).count();
         let gained = sa.iter().zip(&sb).filter(|(a, b)| !**a && **b).count();
