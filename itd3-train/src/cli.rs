@@ -34,7 +34,7 @@ use crate::run::{
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use itd3_core::Encoding;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// `println!` that ignores a closed stdout (e.g. piped into `head`) instead of panicking.
 macro_rules! out {
@@ -143,7 +143,8 @@ struct UpgradeArgs {
 
 #[derive(Args)]
 struct ShipArgs {
-    /// Finished run directory (holding policy.itd3, policy-int8.itd3 and checkpoint.bin).
+    /// Finished run directory (holding config.toml, metrics.csv, report.json, policy.itd3 and
+    /// policy-int8.itd3; the checkpoint is not needed).
     #[arg(long, required_unless_present = "refresh")]
     run: Option<PathBuf>,
     /// Base name of the shipped files: NAME-f32.itd3, NAME-int8.itd3 (and their .toml).
@@ -494,6 +495,29 @@ struct Report {
     f32: EvalReport,
     /// The same for the int8 file.
     int8: EvalReport,
+}
+
+/// What `ship` reads of a finished run's `report.json`.
+#[derive(Deserialize)]
+struct Finished {
+    steps: usize,
+    kept_step: usize,
+}
+
+/// The steps and kept step of a finished run (its `report.json`, written last): a run
+/// directory without one has not finished, and is refused.
+fn read_finished(run: &RunDir) -> Result<Finished, RunError> {
+    let path = run.0.join("report.json");
+    let text = std::fs::read_to_string(&path).map_err(|source| RunError::Io {
+        what: "cannot read (has the run finished?)",
+        path: path.display().to_string(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|e| RunError::Format {
+        what: "run report",
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })
 }
 
 /// A count of at least one, for clap: `--steps 0` and friends are refused with a message.
@@ -1454,11 +1478,13 @@ fn ship(args: ShipArgs) -> Result<(), RunError> {
         refresh_shipped(&args, &world)?;
     } else if let (Some(run), Some(name), Some(command)) = (&args.run, &args.name, &args.command) {
         let run = RunDir(run.clone());
-        let ck = read_checkpoint(&run.checkpoint())?;
-        if world.name != ck.config.world.name {
+        let config = read_config(&run.config())?;
+        let finished = read_finished(&run)?;
+        let metrics = read_metrics(&run.metrics())?;
+        if world.name != config.world.name {
             return Err(RunError::Run(format!(
                 "the run trained on world `{}`, not `{}`",
-                ck.config.world.name, world.name
+                config.world.name, world.name
             )));
         }
         let mut encodings = vec![Encoding::F32];
@@ -1476,14 +1502,14 @@ fn ship(args: ShipArgs) -> Result<(), RunError> {
             let held_out = evaluate_file(&bytes, &world, args.episodes, 0)?;
             let meta = ShippedFile {
                 file: file.clone(),
-                algorithm: ck.config.algo.name().into(),
-                preset: ck.config.preset.preset().name().into(),
+                algorithm: config.algo.name().into(),
+                preset: config.preset.preset().name().into(),
                 encoding: tag.into(),
-                seed: ck.config.train.seed,
-                training_steps: ck.state.step,
-                kept_step: ck.best.as_ref().map_or(ck.state.step, |b| b.step),
-                wall_seconds: ck.state.metrics.last().map_or(0.0, |r| r.wall_seconds),
-                threads: ck.config.threads,
+                seed: config.train.seed,
+                training_steps: finished.steps,
+                kept_step: finished.kept_step,
+                wall_seconds: metrics.last().map_or(0.0, |r| r.wall_seconds),
+                threads: config.threads,
                 world: world.name.clone(),
                 command: command.clone(),
                 eval_seed: 0,
@@ -1812,7 +1838,8 @@ mod tests {
     }
 
     /// `train --snapshots` writes the policy of every evaluation, and the kept `policy.itd3` is
-    /// the snapshot of its step, byte for byte.
+    /// the snapshot of its step, byte for byte; `ship` takes the finished run without its
+    /// checkpoint.
     #[test]
     fn snapshots_hold_every_evaluated_policy_and_the_kept_one() {
         let dir = std::env::temp_dir().join(format!("itd3-snapshots-{}", std::process::id()));
@@ -1867,6 +1894,45 @@ mod tests {
             .unwrap()
             .step;
         assert_eq!(read(rd.weights(Encoding::F32)), read(rd.snapshot(kept)));
+
+        // `ship` needs the finished run's files, not its checkpoint; a run without its
+        // report.json has not finished and is refused
+        std::fs::remove_file(rd.checkpoint()).unwrap();
+        let weights = dir.join("weights");
+        std::fs::create_dir_all(&weights).unwrap();
+        let ship_it = || {
+            let cli = Cli::try_parse_from([
+                "itd3-train".as_ref(),
+                "ship".as_ref(),
+                "--run".as_ref(),
+                rd.0.as_os_str(),
+                "--name".as_ref(),
+                "tiny".as_ref(),
+                "--command".as_ref(),
+                "train --config tiny.toml".as_ref(),
+                "--episodes".as_ref(),
+                "2".as_ref(),
+                "--dir".as_ref(),
+                weights.as_os_str(),
+            ] as [&std::ffi::OsStr; 12])
+            .expect("arguments parse");
+            let Some(Command::Ship(args)) = cli.command else {
+                panic!("not a ship command");
+            };
+            ship(args)
+        };
+        ship_it().expect("ships without a checkpoint");
+        assert_eq!(
+            read(weights.join("tiny-f32.itd3")),
+            read(rd.weights(Encoding::F32))
+        );
+        let meta: crate::report::ship::ShippedFile =
+            toml::from_str(&std::fs::read_to_string(weights.join("tiny-f32.toml")).unwrap())
+                .unwrap();
+        assert_eq!((meta.training_steps, meta.kept_step), (1_200, kept));
+        std::fs::remove_file(rd.0.join("report.json")).unwrap();
+        let err = ship_it().expect_err("an unfinished run").to_string();
+        assert!(err.contains("report.json"), "{err}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
