@@ -21,7 +21,7 @@ use crate::report::ship::{evaluate_rooms, test_rooms, ShippedFile};
 use crate::rl::agent::Agent;
 use crate::rl::eval::{evaluate, EvalReport};
 use crate::rl::seeds::EpisodeSet;
-use crate::rl::train::{LoopState, MetricsRow, Trainer};
+use crate::rl::train::{Experience, LoopState, MetricsRow, Trainer};
 use crate::run::export::weight_file;
 use crate::run::{
     calibrated_int8_of, create_run_dir, evaluate_file, export_both, io, obs_dim, read_checkpoint,
@@ -137,8 +137,13 @@ struct HilArgs {
 #[derive(Args)]
 struct UpgradeArgs {
     /// Weight files to rewrite.
-    #[arg(required = true)]
+    #[arg(required_unless_present = "run")]
     files: Vec<PathBuf>,
+    /// A run directory whose checkpoint.bin to rewrite in the current layout: the run's
+    /// actions in place of its replay buffer (about 2 % of the bytes), once replaying them has
+    /// given back the buffer and the episode in progress bit for bit.
+    #[arg(long)]
+    run: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -723,17 +728,16 @@ fn run_training(
     checkpoint: Option<Checkpoint>,
     Output { quiet, snapshots }: Output,
 ) -> Result<EvalReport, RunError> {
-    let world =
-        NavWorld::new(cfg.training_world())?.with_privileged(cfg.agent.td3.privileged_critic);
-    let mut agent = AnyAgent::new(cfg, obs_dim(&cfg.world));
-    let (replay, state, mut best) = match checkpoint {
-        Some(ck) => {
-            agent.restore(ck.agent).map_err(RunError::Run)?;
-            (Some(ck.replay), ck.state, ck.best)
+    let (mut trainer, mut best) = match checkpoint {
+        Some(ck) => resumed_trainer(cfg, ck)?,
+        None => {
+            let world = NavWorld::new(cfg.training_world())?
+                .with_privileged(cfg.agent.td3.privileged_critic);
+            let agent = AnyAgent::new(cfg, obs_dim(&cfg.world));
+            let t = Trainer::new(cfg.train, agent, world, None, LoopState::default());
+            (t, None)
         }
-        None => (None, LoopState::default(), None),
     };
-    let mut trainer = Trainer::new(cfg.train, agent, world, replay, state);
     if snapshots {
         let policies = dir.policies();
         std::fs::create_dir_all(&policies).map_err(io("cannot create", &policies))?;
@@ -782,7 +786,7 @@ fn run_training(
                 config: cfg.clone(),
                 agent: trainer.agent.snapshot(),
                 state: trainer.checkpoint_state(),
-                replay: trainer.replay.clone(),
+                experience: trainer.experience(),
                 best: best.clone(),
             };
             write_checkpoint(&dir.checkpoint(), &ck)?;
@@ -1179,6 +1183,9 @@ fn quantize(args: QuantizeArgs) -> Result<(), RunError> {
 }
 
 fn upgrade(args: UpgradeArgs) -> Result<(), RunError> {
+    if let Some(run) = &args.run {
+        upgrade_checkpoint(&RunDir(run.clone()))?;
+    }
     for path in &args.files {
         let bytes = std::fs::read(path).map_err(|source| RunError::Io {
             what: "cannot read weight file",
@@ -1197,6 +1204,74 @@ fn upgrade(args: UpgradeArgs) -> Result<(), RunError> {
         }
     }
     Ok(())
+}
+
+/// Rewrites a run's checkpoint with its actions in place of its replay buffer, after
+/// rebuilding the buffer from them and finding it equal bit for bit.
+fn upgrade_checkpoint(dir: &RunDir) -> Result<(), RunError> {
+    let path = dir.checkpoint();
+    let size = |p: &Path| std::fs::metadata(p).map(|m| m.len()).unwrap_or(0);
+    let before = size(&path);
+    let ck = read_checkpoint(&path)?;
+    if matches!(ck.experience, Experience::Actions(_)) {
+        out!("{}: already keeps the run's actions", path.display());
+        return Ok(());
+    }
+    let (config, agent) = (ck.config.clone(), ck.agent.clone());
+    let (stored, best) = resumed_trainer(&config, ck)?;
+    let log = stored.action_log().ok_or_else(|| {
+        RunError::Run(format!(
+            "{}: its replay buffer has overwritten transitions, so the actions no longer \
+             rebuild it; the checkpoint stays as it is",
+            path.display()
+        ))
+    })?;
+    let state = stored.checkpoint_state();
+    let actions = Checkpoint {
+        config: config.clone(),
+        agent,
+        state: state.clone(),
+        experience: Experience::Actions(log),
+        best: None,
+    };
+    let (rebuilt, _) = resumed_trainer(&config, actions)?;
+    if rebuilt.replay != stored.replay || rebuilt.checkpoint_state().pending != state.pending {
+        return Err(RunError::Run(format!(
+            "{}: replaying the run's actions does not rebuild its replay buffer; the \
+             checkpoint stays as it is",
+            path.display()
+        )));
+    }
+    let ck = Checkpoint {
+        config,
+        agent: rebuilt.agent.snapshot(),
+        state,
+        experience: rebuilt.experience(),
+        best,
+    };
+    write_checkpoint(&path, &ck)?;
+    out!(
+        "{}: rewritten with the run's {} actions in place of its replay buffer ({} → {} bytes)",
+        path.display(),
+        ck.state.step,
+        before,
+        size(&path)
+    );
+    Ok(())
+}
+
+/// The trainer that continues a checkpoint: the run's training world, its agent restored, its
+/// experience and loop state; and the policy it keeps so far.
+fn resumed_trainer(
+    cfg: &RunConfig,
+    ck: Checkpoint,
+) -> Result<(Trainer<AnyAgent, NavWorld>, Option<BestPolicy>), RunError> {
+    let world =
+        NavWorld::new(cfg.training_world())?.with_privileged(cfg.agent.td3.privileged_critic);
+    let mut agent = AnyAgent::new(cfg, obs_dim(&cfg.world));
+    agent.restore(ck.agent).map_err(RunError::Run)?;
+    let t = Trainer::resume(cfg.train, agent, world, ck.experience, ck.state)?;
+    Ok((t, ck.best))
 }
 
 /// Trains (or resumes, or reuses when finished) the run of `algo` and `seed` in a comparison.
@@ -1835,6 +1910,76 @@ mod tests {
             memory(&["itd3-train", "train", "--memory"]),
             Some(MemoryConfig::TRACES)
         );
+    }
+
+    /// `upgrade --run D` rewrites a checkpoint that holds the replay buffer with the run's
+    /// actions, and the actions rebuild that buffer; a buffer that has wrapped stays as it is.
+    #[test]
+    fn upgrade_rewrites_a_checkpoints_buffer_as_the_runs_actions() {
+        let dir = std::env::temp_dir().join(format!("itd3-upgrade-ck-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        for capacity in [1_000_000, 300] {
+            let mut cfg = crate::run::tiny_config_for_tests();
+            cfg.train.total_steps = 800;
+            cfg.train.replay_capacity = capacity;
+            cfg.final_eval_episodes = 1;
+            let config = dir.join("tiny.toml");
+            std::fs::write(&config, toml::to_string(&cfg).unwrap()).unwrap();
+            let run = dir.join(format!("run-{capacity}"));
+            let parsed = Cli::try_parse_from([
+                "itd3-train".as_ref(),
+                "train".as_ref(),
+                "--config".as_ref(),
+                config.as_os_str(),
+                "--out".as_ref(),
+                run.as_os_str(),
+                "--quiet".as_ref(),
+            ] as [&std::ffi::OsStr; 7])
+            .expect("arguments parse");
+            let Some(Command::Train(args)) = parsed.command else {
+                panic!("not a train command");
+            };
+            train(args).expect("tiny run");
+            let rd = RunDir(run.clone());
+            let ck = read_checkpoint(&rd.checkpoint()).unwrap();
+            let (t, best) = resumed_trainer(&cfg, ck).unwrap();
+            // as an older version wrote it: the buffer itself
+            let older = Checkpoint {
+                config: cfg.clone(),
+                agent: t.agent.snapshot(),
+                state: t.checkpoint_state(),
+                experience: Experience::Buffer(t.replay.clone()),
+                best,
+            };
+            write_checkpoint(&rd.checkpoint(), &older).unwrap();
+            let size = || std::fs::metadata(rd.checkpoint()).unwrap().len();
+            let before = size();
+            let upgraded = upgrade_checkpoint(&rd);
+            if capacity < 800 {
+                let e = upgraded.expect_err("a wrapped buffer").to_string();
+                assert!(e.contains("overwritten"), "{e}");
+                assert_eq!(size(), before, "the checkpoint stays as it is");
+                continue;
+            }
+            upgraded.unwrap();
+            assert!(size() * 2 < before, "{} → {} bytes", before, size());
+            let back = read_checkpoint(&rd.checkpoint()).unwrap();
+            assert!(matches!(back.experience, Experience::Actions(_)));
+            assert_eq!(
+                back.best.as_ref().map(|b| b.step),
+                older.best.map(|b| b.step)
+            );
+            let (rebuilt, _) = resumed_trainer(&cfg, back).unwrap();
+            assert_eq!(rebuilt.replay, t.replay);
+            assert_eq!(
+                rebuilt.checkpoint_state().pending,
+                t.checkpoint_state().pending
+            );
+            // a second upgrade has nothing to do
+            upgrade_checkpoint(&rd).unwrap();
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// `train --snapshots` writes the policy of every evaluation, and the kept `policy.itd3` is

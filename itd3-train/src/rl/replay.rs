@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 /// A ring buffer of `(s, a, r, s', terminal, horizon)` transitions, stored row by row, and,
 /// for n-step transitions, the state one step after `s`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ReplayBuffer {
     capacity: usize,
     obs_dim: usize,
@@ -176,6 +176,50 @@ pub fn split_rows(rows: usize, parts: usize) -> Vec<(usize, usize)> {
         .collect()
 }
 
+/// The 64-bit FNV-1a hash, fed 32-bit words: cheap enough to run over a million transitions
+/// at every checkpoint, and any changed bit changes it.
+#[derive(Clone, Copy, Debug)]
+pub struct Fnv64(u64);
+
+impl Default for Fnv64 {
+    fn default() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv64 {
+    /// Feeds one word.
+    pub fn word(&mut self, w: u32) {
+        self.0 = (self.0 ^ u64::from(w)).wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    /// Feeds the bits of each value, and how many there are.
+    pub fn f32s(&mut self, xs: &[f32]) {
+        self.usizes(&[xs.len()]);
+        for x in xs {
+            self.word(x.to_bits());
+        }
+    }
+    /// Feeds each byte, and how many there are.
+    pub fn bytes(&mut self, bytes: &[u8]) {
+        self.usizes(&[bytes.len()]);
+        for &b in bytes {
+            self.word(u32::from(b));
+        }
+    }
+    /// Feeds each count as two words.
+    pub fn usizes(&mut self, ns: &[usize]) {
+        for &n in ns {
+            let n = n as u64;
+            self.word(n as u32);
+            self.word((n >> 32) as u32);
+        }
+    }
+    /// The hash so far.
+    pub fn finish(self) -> u64 {
+        self.0
+    }
+}
+
 impl ReplayBuffer {
     /// An empty buffer holding at most `capacity` transitions (memory grows as it fills).
     pub fn new(capacity: usize, obs_dim: usize, act_dim: usize) -> Self {
@@ -243,6 +287,33 @@ impl ReplayBuffer {
             }
         }
         self.next = (self.next + 1) % self.capacity;
+    }
+
+    /// Transitions pushed so far would fit without overwriting any: `pushed` ≤ capacity.
+    pub fn holds_all_of(&self, pushed: usize) -> bool {
+        pushed <= self.capacity && self.len() == pushed
+    }
+
+    /// Every stored action, `len × act_dim`, in the order pushed until the ring wraps.
+    pub fn actions(&self) -> &[f32] {
+        &self.act
+    }
+
+    /// Feeds every stored value, bit for bit, to `hash` (a checkpoint's check that a buffer
+    /// rebuilt from its actions is the one the run had).
+    pub fn hash_into(&self, hash: &mut Fnv64) {
+        hash.usizes(&[self.capacity, self.obs_dim, self.act_dim, self.next]);
+        for column in [
+            &self.obs,
+            &self.act,
+            &self.rew,
+            &self.next_obs,
+            &self.terminal,
+            &self.horizon,
+            &self.step_obs,
+        ] {
+            hash.f32s(column);
+        }
     }
 
     /// Transition `i` in the order stored (before the ring wraps).

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::{Env, Mirror, Outcome};
 use crate::rl::agent::{Agent, UpdateStats};
 use crate::rl::eval::{evaluate, EvalReport};
-use crate::rl::replay::{Batch, ReplayBuffer, Transition};
+use crate::rl::replay::{Batch, Fnv64, ReplayBuffer, Transition};
 use crate::rl::seeds::{self, EpisodeSet, Stream};
 
 /// Standard deviation of the Gaussian exploration noise unless a run says otherwise: 0.1, TD3's
@@ -194,6 +194,62 @@ pub struct PendingStep {
     pub rew: f32,
 }
 
+/// A run's experience as a checkpoint keeps it (docs/design.md §6).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub enum Experience {
+    /// The replay buffer itself; the episode in progress is the [`LoopState`]'s. What a run
+    /// whose buffer has overwritten transitions keeps, and what older checkpoints hold.
+    Buffer(ReplayBuffer),
+    /// Every action the run has taken: replayed in its training episodes they rebuild the
+    /// replay buffer, the episode in progress and its pending steps exactly (the world and
+    /// the episode seeds are deterministic), in about 2 % of a buffer's bytes.
+    Actions(ActionLog),
+}
+
+/// Every action a run has taken, in order, and the digest of what replaying them rebuilds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ActionLog {
+    /// `steps × act_dim` actions, the first step's first.
+    pub actions: Vec<f32>,
+    /// [`Trainer::experience_digest`] when the log was taken.
+    pub digest: u64,
+}
+
+/// Why a run could not be rebuilt from its [`ActionLog`].
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ResumeError {
+    /// The log does not hold one action per step the loop state counts.
+    #[error("the checkpoint's action log holds {actions} values, not {steps} steps of {act_dim}")]
+    ActionCount {
+        /// Values in the log.
+        actions: usize,
+        /// Steps the loop state counts.
+        steps: usize,
+        /// Values per action.
+        act_dim: usize,
+    },
+    /// Replaying the actions did not give back the run's experience: the world or the episode
+    /// seeds are not the ones that produced it (another version of the trainer, or a changed
+    /// world).
+    #[error(
+        "replaying the checkpoint's {steps} actions gives {episodes} episodes and digest \
+         {digest:016x}, not the run's {expected_episodes} and {expected_digest:016x}: the world \
+         differs from the one that trained it"
+    )]
+    Diverged {
+        /// Steps replayed.
+        steps: usize,
+        /// Episodes the replay finished.
+        episodes: u64,
+        /// Episodes the loop state counts.
+        expected_episodes: u64,
+        /// Digest of the rebuilt experience.
+        digest: u64,
+        /// The log's digest.
+        expected_digest: u64,
+    },
+}
+
 /// A training run of one agent on one environment.
 pub struct Trainer<A, E> {
     /// Settings.
@@ -274,6 +330,96 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
         t
     }
 
+    /// Resumes a run from a checkpoint's loop state and experience. Experience kept as
+    /// actions is replayed in the run's training episodes (no agent call, no update) and must
+    /// rebuild the digest it was saved with.
+    pub fn resume(
+        cfg: TrainConfig,
+        agent: A,
+        env: E,
+        experience: Experience,
+        state: LoopState,
+    ) -> Result<Self, ResumeError> {
+        let log = match experience {
+            Experience::Buffer(replay) => {
+                return Ok(Self::new(cfg, agent, env, Some(replay), state))
+            }
+            Experience::Actions(log) => log,
+        };
+        let mut t = Self::new(cfg, agent, env, None, LoopState::default());
+        let m = t.action.len();
+        if log.actions.len() != state.step * m {
+            return Err(ResumeError::ActionCount {
+                actions: log.actions.len(),
+                steps: state.step,
+                act_dim: m,
+            });
+        }
+        for action in log.actions.chunks_exact(m.max(1)) {
+            t.action.copy_from_slice(action);
+            t.act_in_world();
+        }
+        let digest = t.experience_digest();
+        if digest != log.digest || t.state.episode != state.episode {
+            return Err(ResumeError::Diverged {
+                steps: state.step,
+                episodes: t.state.episode,
+                expected_episodes: state.episode,
+                digest,
+                expected_digest: log.digest,
+            });
+        }
+        t.state = LoopState {
+            wall_seconds_before: state.metrics.last().map_or(0.0, |r| r.wall_seconds),
+            episode_in_progress: Vec::new(),
+            pending: Vec::new(),
+            ..state
+        };
+        Ok(t)
+    }
+
+    /// The run's experience for a checkpoint: its actions while the replay buffer still holds
+    /// every transition, else the buffer itself.
+    pub fn experience(&self) -> Experience {
+        self.action_log().map_or_else(
+            || Experience::Buffer(self.replay.clone()),
+            Experience::Actions,
+        )
+    }
+
+    /// Every action taken so far, if the replay buffer has not overwritten any transition:
+    /// the stored transitions' actions (one per step, in order) and then the pending steps'.
+    pub fn action_log(&self) -> Option<ActionLog> {
+        let pushed = self.state.step.checked_sub(self.pending.len())?;
+        if !self.replay.holds_all_of(pushed) {
+            return None;
+        }
+        let mut actions = self.replay.actions().to_vec();
+        for p in &self.pending {
+            actions.extend_from_slice(&p.act);
+        }
+        Some(ActionLog {
+            actions,
+            digest: self.experience_digest(),
+        })
+    }
+
+    /// A digest of the experience: the replay buffer, the pending steps, the current state and
+    /// the episode in progress ([`Env::save_episode`]), bit for bit.
+    pub fn experience_digest(&self) -> u64 {
+        let mut h = Fnv64::default();
+        self.replay.hash_into(&mut h);
+        h.usizes(&[self.pending.len()]);
+        for p in &self.pending {
+            h.f32s(&p.obs);
+            h.f32s(&p.act);
+            h.f32s(&[p.rew]);
+        }
+        h.f32s(&self.obs);
+        h.bytes(&self.env.save_episode());
+        h.finish()
+    }
+
     /// Stores the pending steps whose transitions are complete, with `s'` the newest state:
     /// the oldest once `n_step` are pending, every one when the episode has ended (a terminal
     /// `s'` is not bootstrapped from; after a timeout the target bootstraps over the steps
@@ -347,24 +493,8 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
             }
         }
 
-        // 2. Step and store; only goal and collision are terminal, a timeout is not.
-        let out = self.env.step(&self.action, &mut self.next_obs);
-        self.pending.push_back(PendingStep {
-            obs: self.obs.clone(),
-            act: self.action.clone(),
-            rew: out.reward,
-        });
-        self.store_complete(out.terminated, out.done());
-        std::mem::swap(&mut self.obs, &mut self.next_obs);
-
-        // 3. On episode end, start the next training episode.
-        if out.done() {
-            self.state.window.episodes += 1;
-            self.state.window.goals += (out.outcome == Outcome::Goal) as u64;
-            self.state.episode += 1;
-            let seed = seeds::train_episode(cfg.seed, self.state.episode);
-            self.env.reset(seed, &mut self.obs);
-        }
+        // 2-3. Step, store, and start the next episode when this one ends.
+        self.act_in_world();
 
         // 4. Learn from a uniformly sampled batch once warm-up is over.
         if step >= cfg.warmup_steps && self.replay.len() >= self.batch.rows {
@@ -388,6 +518,26 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
             self.state.window = Window::default();
             row
         })
+    }
+
+    /// Takes `self.action` in the world and stores the step; only goal and collision are
+    /// terminal, a timeout is not. On episode end, starts the next training episode.
+    fn act_in_world(&mut self) {
+        let out = self.env.step(&self.action, &mut self.next_obs);
+        self.pending.push_back(PendingStep {
+            obs: self.obs.clone(),
+            act: self.action.clone(),
+            rew: out.reward,
+        });
+        self.store_complete(out.terminated, out.done());
+        std::mem::swap(&mut self.obs, &mut self.next_obs);
+        if out.done() {
+            self.state.window.episodes += 1;
+            self.state.window.goals += (out.outcome == Outcome::Goal) as u64;
+            self.state.episode += 1;
+            let seed = seeds::train_episode(self.cfg.seed, self.state.episode);
+            self.env.reset(seed, &mut self.obs);
+        }
     }
 
     /// Evaluates the current policy on the run's validation episodes and builds the metrics row

@@ -3,10 +3,11 @@
 //! ```text
 //! <run dir>/config.toml       everything needed to rerun (algorithm, widths, world, seeds)
 //! <run dir>/metrics.csv       one row per evaluation window (the paper's figures 1-4)
-//! <run dir>/checkpoint.bin    agent + replay + loop state + the episode in progress, written
-//!                             atomically (temp + rename): a run killed at any point and
-//!                             resumed ends with the same weights, byte for byte; its copy of
-//!                             the configuration is TOML, so it survives new config fields
+//! <run dir>/checkpoint.bin    agent + loop state + the run's actions (which rebuild the
+//!                             replay buffer and the episode in progress; docs/design.md §6),
+//!                             written atomically (temp + rename): a run killed at any point
+//!                             and resumed ends with the same weights, byte for byte; its copy
+//!                             of the configuration is TOML, so it survives new config fields
 //! <run dir>/policy.itd3       the exported f32 weight file; policy-int8.itd3 the int8 one
 //! <run dir>/report.json       held-out results; report.md the same for people
 //! <run dir>/plots/*.png       curves and evaluation trajectories
@@ -33,7 +34,7 @@ use crate::rl::itd3::{Itd3, Itd3Config};
 use crate::rl::replay::{Batch, ReplayBuffer};
 use crate::rl::seeds::EpisodeSet;
 use crate::rl::td3::Td3;
-use crate::rl::train::{LoopState, MetricsRow, TrainConfig};
+use crate::rl::train::{Experience, LoopState, MetricsRow, TrainConfig};
 use crate::run::export::{weight_file, Exportable};
 
 /// Share of training (and validation) episodes in procedural rooms unless a run says otherwise:
@@ -444,6 +445,9 @@ pub enum RunError {
     /// configuration, a thread pool that cannot start, a plot that cannot be drawn).
     #[error("{0}")]
     Run(String),
+    /// A checkpoint's experience could not be rebuilt from its actions.
+    #[error("cannot resume: {0}")]
+    Resume(#[from] crate::rl::train::ResumeError),
     /// A hardware-in-the-loop run failed.
     #[error(transparent)]
     Hil(#[from] crate::hil::HilError),
@@ -579,9 +583,7 @@ impl Exportable for AnyAgent {
     }
 }
 
-/// What a checkpoint holds. Its serde derives are the older file layout (the whole struct in
-/// postcard), which [`read_checkpoint`] still reads; [`write_checkpoint`] writes the newer one.
-#[derive(Serialize, Deserialize)]
+/// What a checkpoint holds ([`read_checkpoint`], [`write_checkpoint`]; docs/design.md §6).
 pub struct Checkpoint {
     /// The run's configuration (a resumed run must match it).
     pub config: RunConfig,
@@ -589,11 +591,21 @@ pub struct Checkpoint {
     pub agent: AgentState,
     /// Loop counters and metrics so far.
     pub state: LoopState,
-    /// Experience.
-    pub replay: ReplayBuffer,
+    /// Experience: the run's actions, or its replay buffer once that has wrapped.
+    pub experience: Experience,
     /// The policy the run keeps so far (none before the first evaluation).
-    #[serde(default)]
     pub best: Option<BestPolicy>,
+}
+
+/// The oldest checkpoint layout, the whole struct in postcard, still read.
+#[derive(Deserialize)]
+struct CheckpointV1 {
+    config: RunConfig,
+    agent: AgentState,
+    state: LoopState,
+    replay: ReplayBuffer,
+    #[serde(default)]
+    best: Option<BestPolicy>,
 }
 
 /// The policy a run keeps and exports: the one with the best validation result
@@ -662,10 +674,14 @@ impl RunDir {
     }
 }
 
-/// First bytes of a checkpoint that carries its configuration as TOML. A checkpoint without
-/// them is the older layout, the whole [`Checkpoint`] in postcard, which begins with the
-/// algorithm's variant index (0 or 1) and is still read.
-const CHECKPOINT_MAGIC: &[u8; 8] = b"ITD3CK02";
+/// First bytes of a checkpoint whose configuration is TOML and whose experience is an
+/// [`Experience`] (the run's actions, or its replay buffer).
+const CHECKPOINT_MAGIC: &[u8; 8] = b"ITD3CK03";
+
+/// First bytes of the layout before it, still read: the configuration as TOML and the replay
+/// buffer itself. A checkpoint with neither magic is the oldest layout, the whole
+/// [`CheckpointV1`] in postcard, which begins with the algorithm's variant index (0 or 1).
+const CHECKPOINT_MAGIC_V2: &[u8; 8] = b"ITD3CK02";
 
 /// What follows [`CHECKPOINT_MAGIC`]: the configuration as `config.toml` text, then the rest
 /// of the [`Checkpoint`] in postcard.
@@ -673,13 +689,22 @@ type CheckpointBody = (
     String,
     AgentState,
     LoopState,
+    Experience,
+    Option<BestPolicy>,
+);
+
+/// What follows [`CHECKPOINT_MAGIC_V2`].
+type CheckpointBodyV2 = (
+    String,
+    AgentState,
+    LoopState,
     ReplayBuffer,
     Option<BestPolicy>,
 );
 
-/// Reads a checkpoint file. Its configuration is TOML, so a checkpoint written before a
-/// configuration field was added still resumes (the field takes its documented default, as
-/// in an older `config.toml`).
+/// Reads a checkpoint file of any layout. Its configuration is TOML, so a checkpoint written
+/// before a configuration field was added still resumes (the field takes its documented
+/// default, as in an older `config.toml`).
 pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, RunError> {
     let bytes = fs::read(path).map_err(io("cannot read checkpoint", path))?;
     let bad = |message: String| RunError::Format {
@@ -687,26 +712,38 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, RunError> {
         path: path.display().to_string(),
         message,
     };
-    let Some(body) = bytes.strip_prefix(CHECKPOINT_MAGIC) else {
-        return postcard::from_bytes(&bytes).map_err(|e| bad(e.to_string()));
-    };
-    let (config, agent, state, replay, best): CheckpointBody =
-        postcard::from_bytes(body).map_err(|e| bad(e.to_string()))?;
+    let (config, agent, state, experience, best): CheckpointBody =
+        if let Some(body) = bytes.strip_prefix(CHECKPOINT_MAGIC) {
+            postcard::from_bytes(body).map_err(|e| bad(e.to_string()))?
+        } else if let Some(body) = bytes.strip_prefix(CHECKPOINT_MAGIC_V2) {
+            let (config, agent, state, replay, best): CheckpointBodyV2 =
+                postcard::from_bytes(body).map_err(|e| bad(e.to_string()))?;
+            (config, agent, state, Experience::Buffer(replay), best)
+        } else {
+            let v1: CheckpointV1 = postcard::from_bytes(&bytes).map_err(|e| bad(e.to_string()))?;
+            return Ok(Checkpoint {
+                config: v1.config,
+                agent: v1.agent,
+                state: v1.state,
+                experience: Experience::Buffer(v1.replay),
+                best: v1.best,
+            });
+        };
     let config = toml::from_str(&config).map_err(|e| bad(format!("its configuration: {e}")))?;
     Ok(Checkpoint {
         config,
         agent,
         state,
-        replay,
+        experience,
         best,
     })
 }
 
-/// Writes a checkpoint atomically: eight magic bytes (`ITD3CK02`), the configuration as TOML,
+/// Writes a checkpoint atomically: eight magic bytes (`ITD3CK03`), the configuration as TOML,
 /// the rest in postcard.
 pub fn write_checkpoint(path: &Path, ck: &Checkpoint) -> Result<(), RunError> {
     let config = config_toml(&ck.config)?;
-    let body = (&config, &ck.agent, &ck.state, &ck.replay, &ck.best);
+    let body = (&config, &ck.agent, &ck.state, &ck.experience, &ck.best);
     let mut bytes = CHECKPOINT_MAGIC.to_vec();
     postcard::to_io(&body, &mut bytes)
         .map_err(|e| RunError::Run(format!("cannot encode checkpoint: {e}")))?;
@@ -977,7 +1014,7 @@ pub(crate) fn tiny_config_for_tests() -> RunConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rl::train::Trainer;
+    use crate::rl::train::{ResumeError, Trainer};
 
     #[test]
     fn metrics_read_back_as_written() {
@@ -1345,7 +1382,7 @@ mod tests {
                     config: cfg.clone(),
                     agent: t.agent.snapshot(),
                     state: t.checkpoint_state(),
-                    replay: t.replay.clone(),
+                    experience: t.experience(),
                     best: None,
                 };
                 write_checkpoint(&path, &ck).unwrap();
@@ -1356,13 +1393,14 @@ mod tests {
                 let back = read_checkpoint(&path).unwrap();
                 let mut agent = AnyAgent::new(cfg, n);
                 agent.restore(back.agent).unwrap();
-                t = Trainer::new(
-                    cfg.train,
-                    agent,
-                    world.clone(),
-                    Some(back.replay),
-                    back.state,
+                let kept_actions = matches!(back.experience, Experience::Actions(_));
+                assert_eq!(
+                    kept_actions,
+                    cfg.train.replay_capacity >= cfg.train.total_steps,
+                    "a checkpoint keeps the actions until the buffer wraps"
                 );
+                t = Trainer::resume(cfg.train, agent, world.clone(), back.experience, back.state)
+                    .unwrap();
                 mid_episode = t.env.steps();
             }
         }
@@ -1372,12 +1410,20 @@ mod tests {
 
     #[test]
     fn a_run_killed_mid_episode_and_resumed_ends_with_the_same_weights_bit_for_bit() {
-        // n-step returns: the checkpoint must carry the episode's pending steps too
-        for (algo, threads, n_step) in [(Algo::Itd3, 2, 1), (Algo::Td3, 1, 1), (Algo::Td3, 1, 5)] {
+        // n-step returns: the checkpoint must carry the episode's pending steps too; a buffer
+        // of 500 has wrapped by step 800, so that checkpoint keeps the buffer, not the actions
+        for (algo, threads, n_step, capacity) in [
+            (Algo::Itd3, 2, 1, 1_000_000),
+            (Algo::Itd3, 1, 8, 1_000_000),
+            (Algo::Td3, 1, 1, 500),
+            (Algo::Td3, 1, 5, 500),
+        ] {
             let mut cfg = tiny_config_for_tests();
             cfg.algo = algo;
             cfg.threads = threads;
             cfg.train.n_step = n_step;
+            cfg.train.replay_capacity = capacity;
+            cfg.world = WorldConfig::generated(); // procedural rooms must replay too
             cfg.world.sensor.noise_std = 0.02; // the noise stream must resume too
             let (straight, _) = train_through(&cfg, None);
             // killed at step 950: the last checkpoint (step 800) was taken mid-episode
@@ -1386,7 +1432,7 @@ mod tests {
             assert_eq!(
                 agent_bits(&straight),
                 agent_bits(&resumed),
-                "{algo:?} on {threads} threads, n-step {n_step}"
+                "{algo:?} on {threads} threads, n-step {n_step}, buffer {capacity}"
             );
         }
     }
@@ -1429,10 +1475,14 @@ mod tests {
         let ck = Checkpoint {
             config: cfg.clone(),
             agent: t.agent.snapshot(),
-            state: t.state.clone(),
-            replay: t.replay.clone(),
+            state: t.checkpoint_state(),
+            experience: t.experience(),
             best: best.clone(),
         };
+        assert!(
+            matches!(ck.experience, Experience::Actions(_)),
+            "an unwrapped buffer is kept as actions"
+        );
         let dir = std::env::temp_dir().join(format!("itd3-ck-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("checkpoint.bin");
@@ -1453,8 +1503,10 @@ mod tests {
         agent.act(&obs, &mut a2);
         assert_eq!(a1, a2, "restored agent acts identically");
         let before = back.state.metrics.last().unwrap().wall_seconds;
-        let mut resumed = Trainer::new(cfg.train, agent, world, Some(back.replay), back.state);
+        let mut resumed =
+            Trainer::resume(cfg.train, agent, world.clone(), back.experience, back.state).unwrap();
         assert_eq!(resumed.state.step, 700);
+        assert_eq!(resumed.replay, t.replay, "the actions rebuilt the buffer");
         assert!(
             resumed.wall_seconds() >= before,
             "a resumed run counts the time trained before the checkpoint"
@@ -1464,6 +1516,46 @@ mod tests {
             resumed.step();
         }
         assert_eq!(resumed.state.metrics.len(), 3);
+        // actions that do not replay to the run's experience are refused, not trained on
+        let Experience::Actions(log) = &ck.experience else {
+            unreachable!("asserted above")
+        };
+        let agent = || {
+            let mut a = AnyAgent::new(&cfg, n);
+            a.restore(ck.agent.clone()).unwrap();
+            a
+        };
+        let mut changed = log.clone();
+        changed.actions[100] = -changed.actions[100];
+        let e = Trainer::resume(
+            cfg.train,
+            agent(),
+            world.clone(),
+            Experience::Actions(changed),
+            ck.state.clone(),
+        )
+        .err()
+        .expect("a changed action");
+        assert!(matches!(e, ResumeError::Diverged { .. }), "{e}");
+        let mut short = log.clone();
+        short.actions.truncate(10);
+        let e = Trainer::resume(
+            cfg.train,
+            agent(),
+            world.clone(),
+            Experience::Actions(short),
+            ck.state.clone(),
+        )
+        .err()
+        .expect("too few actions");
+        assert_eq!(
+            e,
+            ResumeError::ActionCount {
+                actions: 10,
+                steps: 700,
+                act_dim: 2
+            }
+        );
         // a damaged checkpoint is refused with a sentence, not a panic
         let mut bytes = std::fs::read(&path).unwrap();
         bytes.truncate(bytes.len() / 2);
@@ -1486,19 +1578,48 @@ mod tests {
         let cfg = tiny_config_for_tests();
         let n = obs_dim(&cfg.world);
         let agent = AnyAgent::new(&cfg, n);
+        let replay = ReplayBuffer::new(16, n, 2);
         let ck = |config: RunConfig| Checkpoint {
             config,
             agent: agent.snapshot(),
             state: LoopState::default(),
-            replay: ReplayBuffer::new(16, n, 2),
+            experience: Experience::Buffer(replay.clone()),
             best: None,
         };
         let dir = std::env::temp_dir().join(format!("itd3-ck-old-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("checkpoint.bin");
+        let buffer_of = |ck: Checkpoint| match ck.experience {
+            Experience::Buffer(b) => b,
+            Experience::Actions(_) => panic!("an older layout holds the buffer"),
+        };
         // the layout before the configuration was TOML: the whole checkpoint in postcard
-        std::fs::write(&path, postcard::to_allocvec(&ck(cfg.clone())).unwrap()).unwrap();
-        assert_eq!(read_checkpoint(&path).unwrap().config, cfg);
+        let v1 = (
+            cfg.clone(),
+            agent.snapshot(),
+            LoopState::default(),
+            &replay,
+            None::<BestPolicy>,
+        );
+        std::fs::write(&path, postcard::to_allocvec(&v1).unwrap()).unwrap();
+        let back = read_checkpoint(&path).unwrap();
+        assert_eq!(back.config, cfg);
+        assert_eq!(buffer_of(back), replay);
+        // the layout before the actions: TOML configuration, then the buffer itself
+        let text = config_toml(&cfg).unwrap();
+        let mut v2 = CHECKPOINT_MAGIC_V2.to_vec();
+        let v2_body = (
+            &text,
+            agent.snapshot(),
+            LoopState::default(),
+            &replay,
+            None::<BestPolicy>,
+        );
+        postcard::to_io(&v2_body, &mut v2).unwrap();
+        std::fs::write(&path, &v2).unwrap();
+        let back = read_checkpoint(&path).unwrap();
+        assert_eq!(back.config, cfg);
+        assert_eq!(buffer_of(back), replay);
         // a checkpoint written before `train.mirror` existed: the field takes its default for
         // older files (off), the run resumes as it was configured
         let mut old = cfg.clone();
