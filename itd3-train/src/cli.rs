@@ -512,7 +512,7 @@ struct Finished {
 /// The steps and kept step of a finished run (its `report.json`, written last): a run
 /// directory without one has not finished, and is refused.
 fn read_finished(run: &RunDir) -> Result<Finished, RunError> {
-    let path = run.0.join("report.json");
+    let path = run.report();
     let text = std::fs::read_to_string(&path).map_err(|source| RunError::Io {
         what: "cannot read (has the run finished?)",
         path: path.display().to_string(),
@@ -883,7 +883,7 @@ fn finish_run(
         int8: int8_report,
     };
     let json = serde_json::to_string_pretty(&report).unwrap_or_default();
-    crate::run::write_atomic(&dir.0.join("report.json"), json.as_bytes())?;
+    crate::run::write_atomic(&dir.report(), json.as_bytes())?;
     let md = format!(
         "# {} ({}) on `{}`, seed {}\n\n{} steps in {:.0} s of training; the policy kept is the one from step {} (best on the validation episodes).\n\nHeld-out test evaluation over {} episodes, through itd3-embedded:\n\n\
 | encoding | success | collision | timeout | collision + timeout | mean steps to goal |\n|---|---:|---:|---:|---:|---:|\n\
@@ -894,7 +894,7 @@ fn finish_run(
         percent(int8_report.success_rate), percent(int8_report.collision_rate), percent(int8_report.timeout_rate),
         percent(int8_report.collision_or_timeout_rate), steps_str(int8_report.mean_steps_to_goal),
     );
-    crate::run::write_atomic(&dir.0.join("report.md"), md.as_bytes())?;
+    crate::run::write_atomic(&dir.report_md(), md.as_bytes())?;
     out!("\n{md}");
     out!("run directory: {}", dir.0.display());
     out!(
@@ -1326,7 +1326,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         }
     }
     let (dir, report) = match stored {
-        Ok(_) if out.join("report.json").exists() => {
+        Ok(_) if RunDir(out.clone()).report().exists() => {
             // a finished run from an earlier compare: re-evaluate its weight file
             let dir = RunDir(out.clone());
             let path = dir.weights(Encoding::F32);
@@ -2075,7 +2075,7 @@ mod tests {
             toml::from_str(&std::fs::read_to_string(weights.join("tiny-f32.toml")).unwrap())
                 .unwrap();
         assert_eq!((meta.training_steps, meta.kept_step), (1_200, kept));
-        std::fs::remove_file(rd.0.join("report.json")).unwrap();
+        std::fs::remove_file(rd.report()).unwrap();
         let err = ship_it().expect_err("an unfinished run").to_string();
         assert!(err.contains("report.json"), "{err}");
         let _ = std::fs::remove_dir_all(&dir);

@@ -653,6 +653,14 @@ impl RunDir {
     pub fn metrics(&self) -> PathBuf {
         self.0.join("metrics.csv")
     }
+    /// `report.json`: written when the run has finished (its held-out results).
+    pub fn report(&self) -> PathBuf {
+        self.0.join("report.json")
+    }
+    /// `report.md`: the same for people.
+    pub fn report_md(&self) -> PathBuf {
+        self.0.join("report.md")
+    }
     /// `policy.itd3` or `policy-int8.itd3`.
     pub fn weights(&self, encoding: Encoding) -> PathBuf {
         match encoding {
