@@ -1912,6 +1912,25 @@ mod tests {
         );
     }
 
+    /// `train --config CONFIG --out RUN --quiet EXTRA…`, through the command line's parser.
+    fn train_from_file(config: &Path, run: &Path, extra: &[&str]) {
+        let mut cmd: Vec<&std::ffi::OsStr> = vec![
+            "itd3-train".as_ref(),
+            "train".as_ref(),
+            "--config".as_ref(),
+            config.as_os_str(),
+            "--out".as_ref(),
+            run.as_os_str(),
+            "--quiet".as_ref(),
+        ];
+        cmd.extend(extra.iter().map(std::ffi::OsStr::new));
+        let Some(Command::Train(args)) = Cli::try_parse_from(cmd).expect("arguments parse").command
+        else {
+            panic!("not a train command");
+        };
+        train(args).expect("tiny run");
+    }
+
     /// `upgrade --run D` rewrites a checkpoint that holds the replay buffer with the run's
     /// actions, and the actions rebuild that buffer; a buffer that has wrapped stays as it is.
     #[test]
@@ -1927,20 +1946,7 @@ mod tests {
             let config = dir.join("tiny.toml");
             std::fs::write(&config, toml::to_string(&cfg).unwrap()).unwrap();
             let run = dir.join(format!("run-{capacity}"));
-            let parsed = Cli::try_parse_from([
-                "itd3-train".as_ref(),
-                "train".as_ref(),
-                "--config".as_ref(),
-                config.as_os_str(),
-                "--out".as_ref(),
-                run.as_os_str(),
-                "--quiet".as_ref(),
-            ] as [&std::ffi::OsStr; 7])
-            .expect("arguments parse");
-            let Some(Command::Train(args)) = parsed.command else {
-                panic!("not a train command");
-            };
-            train(args).expect("tiny run");
+            train_from_file(&config, &run, &[]);
             let rd = RunDir(run.clone());
             let ck = read_checkpoint(&rd.checkpoint()).unwrap();
             let (t, best) = resumed_trainer(&cfg, ck).unwrap();
@@ -1996,21 +2002,7 @@ mod tests {
         let config = dir.join("tiny.toml");
         std::fs::write(&config, toml::to_string(&cfg).unwrap()).unwrap();
         let run = dir.join("run");
-        let cli = Cli::try_parse_from([
-            "itd3-train".as_ref(),
-            "train".as_ref(),
-            "--config".as_ref(),
-            config.as_os_str(),
-            "--out".as_ref(),
-            run.as_os_str(),
-            "--snapshots".as_ref(),
-            "--quiet".as_ref(),
-        ] as [&std::ffi::OsStr; 8])
-        .expect("arguments parse");
-        let Some(Command::Train(args)) = cli.command else {
-            panic!("not a train command");
-        };
-        train(args).expect("tiny run");
+        train_from_file(&config, &run, &["--snapshots"]);
         let rd = RunDir(run);
         let steps: Vec<usize> = read_metrics(&rd.metrics())
             .unwrap()

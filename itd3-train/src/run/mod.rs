@@ -1022,7 +1022,7 @@ pub(crate) fn tiny_config_for_tests() -> RunConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rl::train::{ResumeError, Trainer};
+    use crate::rl::train::{ActionLog, ResumeError, Trainer};
 
     #[test]
     fn metrics_read_back_as_written() {
@@ -1528,34 +1528,19 @@ mod tests {
         let Experience::Actions(log) = &ck.experience else {
             unreachable!("asserted above")
         };
-        let agent = || {
-            let mut a = AnyAgent::new(&cfg, n);
-            a.restore(ck.agent.clone()).unwrap();
-            a
+        let resume_with = |log: ActionLog| {
+            let mut agent = AnyAgent::new(&cfg, n);
+            agent.restore(ck.agent.clone()).unwrap();
+            let actions = Experience::Actions(log);
+            Trainer::resume(cfg.train, agent, world.clone(), actions, ck.state.clone()).err()
         };
         let mut changed = log.clone();
         changed.actions[100] = -changed.actions[100];
-        let e = Trainer::resume(
-            cfg.train,
-            agent(),
-            world.clone(),
-            Experience::Actions(changed),
-            ck.state.clone(),
-        )
-        .err()
-        .expect("a changed action");
+        let e = resume_with(changed).expect("a changed action");
         assert!(matches!(e, ResumeError::Diverged { .. }), "{e}");
         let mut short = log.clone();
         short.actions.truncate(10);
-        let e = Trainer::resume(
-            cfg.train,
-            agent(),
-            world.clone(),
-            Experience::Actions(short),
-            ck.state.clone(),
-        )
-        .err()
-        .expect("too few actions");
+        let e = resume_with(short).expect("too few actions");
         assert_eq!(
             e,
             ResumeError::ActionCount {
