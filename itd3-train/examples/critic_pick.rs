@@ -1,5 +1,6 @@
-//! Whose failure is it, the actor's or the critics'? Evaluates a TD3 run's kept policy on the
-//! held-out test episodes of each world twice: as its actor acts; and acting by its own
+//! Whose failure is it, the actor's or the critics'? Evaluates a TD3 run's last agent (its
+//! checkpoint's: the kept policy is a weight file, without critics) on the held-out test
+//! episodes of each world twice: as its actor acts; and acting by its own
 //! critics, picking at every step the action of highest `min(Q₁, Q₂)` among the actor's, 31
 //! around it (σ = 0.3) and 32 drawn uniformly (seeded). If the critics' pick succeeds where the
 //! actor fails, the actor is stuck in a local optimum of a critic that knows the way; if not,
@@ -79,8 +80,7 @@ fn main() {
     let (args, episodes) = probe::args_and_episodes();
     let (run, worlds) = args.split_first().expect("RUN_DIR WORLD...");
     let ck = read_checkpoint(&RunDir(run.into()).checkpoint()).expect("checkpoint");
-    let best = ck.best.expect("a kept policy");
-    println!("kept policy of step {}", best.step);
+    println!("the run's agent at step {}", ck.state.step);
     println!("| world | actor | critics' pick of {CANDIDATES} |");
     println!("|---|---|---|");
     for name in worlds {
@@ -91,7 +91,7 @@ fn main() {
                 let mut env = NavWorld::new(world.clone()).expect("world");
                 let obs_dim = env.obs_spec().obs_dim();
                 let mut any = AnyAgent::new(&ck.config, obs_dim);
-                any.restore(best.agent.clone()).expect("restore");
+                any.restore(ck.agent.clone()).expect("restore");
                 let AnyAgent::Td3(agent) = &mut any else {
                     panic!("a TD3 run");
                 };

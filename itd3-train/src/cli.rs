@@ -23,13 +23,14 @@ use crate::rl::eval::{evaluate, EvalReport};
 use crate::rl::seeds::EpisodeSet;
 use crate::rl::train::{Experience, LoopState, MetricsRow, Trainer};
 use crate::run::export::weight_file;
+use crate::run::finalists::Finalists;
 use crate::run::{
     calibrated_int8_of, create_run_dir, evaluate_file, export_both, io, obs_dim, read_checkpoint,
     read_config, read_metrics, world_for_weights, write_checkpoint, write_config, write_metrics,
-    Algo, AnyAgent, BestPolicy, Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy,
-    DEFAULT_ACTION_SEARCH, DEFAULT_DEAD_END_OFFICES, DEFAULT_EXPLORATION_NOISE,
-    DEFAULT_GENERATED_SHARE, DEFAULT_MIRROR, DEFAULT_N_STEP, DEFAULT_PROGRESS_METRIC,
-    DEFAULT_VALUE_CLIP_EVERY,
+    Algo, AnyAgent, Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy,
+    DEFAULT_ACTION_SEARCH, DEFAULT_DEAD_END_OFFICES, DEFAULT_EXPLORATION_NOISE, DEFAULT_FINALISTS,
+    DEFAULT_FINAL_VALIDATION_EPISODES, DEFAULT_GENERATED_SHARE, DEFAULT_MIRROR, DEFAULT_N_STEP,
+    DEFAULT_PROGRESS_METRIC, DEFAULT_VALUE_CLIP_EVERY,
 };
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -81,6 +82,11 @@ enum Command {
     /// Copy a finished run's weight files into weights/ with metadata, and regenerate
     /// weights/README.md from all metadata there.
     Ship(ShipArgs),
+    /// Pick a finished run's kept policy again among its snapshots (`train --snapshots`), as
+    /// `train` picks it now: its best evaluations validated again on unseen validation
+    /// episodes; rewrites its weight files, report and configuration (with the finalists'
+    /// settings, so that the run resumes as one trained with them).
+    Select(SelectArgs),
     /// Rewrite weight files of an older format version in the current one, in place
     /// (atomically; every value unchanged).
     Upgrade(UpgradeArgs),
@@ -262,6 +268,14 @@ struct TrainArgs {
     /// happened in the mirrored room; `--mirror false` is the paper's sampling.
     #[arg(long, default_value_t = DEFAULT_MIRROR, action = clap::ArgAction::Set)]
     mirror: bool,
+    /// Best evaluations validated again when the run ends, to pick the policy it keeps (ours,
+    /// docs/design.md §2): the best of them on `--final-validation-episodes` unseen
+    /// validation episodes is kept; 1 keeps the best evaluation.
+    #[arg(long, default_value_t = DEFAULT_FINALISTS, value_parser = finalists)]
+    finalists: usize,
+    /// Validation episodes of the finalists' second validation.
+    #[arg(long, default_value_t = DEFAULT_FINAL_VALIDATION_EPISODES, value_parser = count)]
+    final_validation_episodes: usize,
     /// Steps before a training or validation episode is cut short, an option of ours (a long
     /// way round gets finished in training; the README measures 1,000); test episodes keep the
     /// world's own `episode.max_steps`. 0, the default, keeps the world's limit for training
@@ -340,6 +354,19 @@ struct EvalArgs {
     /// With --failures: draw at most this many episodes.
     #[arg(long, default_value_t = 200, requires = "failures")]
     pictures: usize,
+}
+
+#[derive(Args)]
+struct SelectArgs {
+    /// Finished run directory trained with `--snapshots`.
+    #[arg(long)]
+    run: PathBuf,
+    /// Best evaluations to validate again (as `train --finalists`).
+    #[arg(long, default_value_t = 5, value_parser = finalists)]
+    finalists: usize,
+    /// Validation episodes of their second validation.
+    #[arg(long, default_value_t = DEFAULT_FINAL_VALIDATION_EPISODES, value_parser = count)]
+    final_validation_episodes: usize,
 }
 
 #[derive(Args)]
@@ -446,6 +473,9 @@ struct CompareArgs {
     /// before it was the default).
     #[arg(long, default_value_t = DEFAULT_MIRROR, action = clap::ArgAction::Set)]
     mirror: bool,
+    /// Finalists of every run (as `train --finalists`).
+    #[arg(long, default_value_t = DEFAULT_FINALISTS, value_parser = finalists)]
+    finalists: usize,
     /// Training and validation episode length of every run (as `train
     /// --training-episode-steps`; 0, the default, is the world's own).
     #[arg(long, default_value_t = 0, value_parser = episode_steps)]
@@ -546,6 +576,17 @@ fn episode_steps(s: &str) -> Result<usize, String> {
 }
 
 /// An n-step horizon: `1..=MAX_N_STEP`.
+/// A number of finalists: `1..=MAX_FINALISTS`.
+fn finalists(s: &str) -> Result<usize, String> {
+    match count(s)? {
+        n if n <= crate::run::MAX_FINALISTS => Ok(n),
+        n => Err(format!(
+            "must be at most {}, got {n}",
+            crate::run::MAX_FINALISTS
+        )),
+    }
+}
+
 fn n_step(s: &str) -> Result<usize, String> {
     match count(s)? {
         n if n <= crate::run::MAX_N_STEP => Ok(n),
@@ -594,6 +635,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Some(Command::Eval(a)) => eval(a),
         Some(Command::Export(a)) => export(a),
         Some(Command::Quantize(a)) => quantize(a),
+        Some(Command::Select(a)) => select(a),
         Some(Command::Compare(a)) => compare(a),
         Some(Command::Ship(a)) => ship(a),
         Some(Command::Upgrade(a)) => upgrade(a),
@@ -630,6 +672,13 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     cfg.agent.td3.privileged_critic = args.privileged_critic;
     cfg.train.n_step = args.n_step;
     cfg.train.mirror = args.mirror;
+    cfg.train.finalists = args.finalists;
+    // one finalist is the best evaluation, validated no further
+    cfg.train.final_validation_episodes = if args.finalists > 1 {
+        args.final_validation_episodes
+    } else {
+        0
+    };
     cfg.training_episode_steps =
         (args.training_episode_steps != 0).then_some(args.training_episode_steps);
     if args.memory {
@@ -728,14 +777,14 @@ fn run_training(
     checkpoint: Option<Checkpoint>,
     Output { quiet, snapshots }: Output,
 ) -> Result<EvalReport, RunError> {
-    let (mut trainer, mut best) = match checkpoint {
+    let (mut trainer, mut finalists) = match checkpoint {
         Some(ck) => resumed_trainer(cfg, ck)?,
         None => {
             let world = NavWorld::new(cfg.training_world())?
                 .with_privileged(cfg.agent.td3.privileged_critic);
             let agent = AnyAgent::new(cfg, obs_dim(&cfg.world));
             let t = Trainer::new(cfg.train, agent, world, None, LoopState::default());
-            (t, None)
+            (t, Finalists::default())
         }
     };
     if snapshots {
@@ -760,6 +809,7 @@ fn run_training(
         cfg.world.name,
         dir.0.display()
     );
+    let obs = cfg.world.obs_spec();
     while !trainer.finished() {
         let row = trainer.step();
         if trainer.state.step % 100 == 0 {
@@ -773,38 +823,82 @@ fn run_training(
             if quiet {
                 log_row(dir, &row);
             }
-            BestPolicy::offer(&mut best, &row, &trainer.agent);
-            if snapshots {
-                let bytes = trainer
-                    .agent
-                    .with_deployed(|a| weight_file(a, &cfg.world.obs_spec(), Encoding::F32))
-                    .map_err(|e| RunError::Weights(e.to_string()))?;
+            let snapshot = if snapshots {
+                let bytes = trainer.agent.deployed_weight_file(&obs)?;
                 crate::run::write_atomic(&dir.snapshot(row.step), &bytes)?;
-            }
+                Some(bytes)
+            } else {
+                None
+            };
+            finalists.offer(cfg.train.finalists, row.step, row.eval, || match snapshot {
+                Some(bytes) => Ok(bytes),
+                None => trainer.agent.deployed_weight_file(&obs),
+            })?;
             write_metrics(&dir.metrics(), &trainer.state.metrics)?;
             let ck = Checkpoint {
                 config: cfg.clone(),
                 agent: trainer.agent.snapshot(),
                 state: trainer.checkpoint_state(),
                 experience: trainer.experience(),
-                best: best.clone(),
+                finalists: finalists.clone(),
             };
             write_checkpoint(&dir.checkpoint(), &ck)?;
         }
     }
     bar.finish_and_clear();
     let wall = trainer.wall_seconds();
-    // export the policy with the best validation result, as it was validated
-    let (mut kept, kept_step) = match best {
-        Some(b) => {
-            let mut a = AnyAgent::new(cfg, obs_dim(&cfg.world));
-            a.restore(b.agent).map_err(RunError::Run)?;
-            (a, b.step)
-        }
-        None => (trainer.agent, trainer.state.step),
+    let (kept, kept_step) = match pick_finalist(dir, cfg, &finalists)? {
+        Some(picked) => picked,
+        None => (
+            trainer.agent.deployed_weight_file(&obs)?,
+            trainer.state.step,
+        ),
     };
-    kept.swap_deployed();
     finish_run(dir, cfg, &kept, kept_step, &trainer.state.metrics, wall)
+}
+
+/// The policy a run keeps among its finalists and its step ([`Finalists::pick`]); writes
+/// `finalists.csv` and prints the finalists' second validation when there was one.
+fn pick_finalist(
+    dir: &RunDir,
+    cfg: &RunConfig,
+    finalists: &Finalists,
+) -> Result<Option<(Vec<u8>, usize)>, RunError> {
+    let Some((kept, scores)) = finalists.pick(cfg)? else {
+        return Ok(None);
+    };
+    if !scores.is_empty() {
+        let mut csv = String::from(
+            "step,validation_success,validation_collision,final_validation_success,final_validation_collision,kept\n",
+        );
+        out!(
+            "finalists, validated again on {} unseen validation episodes:",
+            cfg.train.final_validation_episodes
+        );
+        for s in &scores {
+            let (v, f) = (s.validation, s.final_validation);
+            csv.push_str(&format!(
+                "{},{:.4},{:.4},{:.4},{:.4},{}\n",
+                s.step,
+                v.success_rate,
+                v.collision_rate,
+                f.success_rate,
+                f.collision_rate,
+                s.step == kept.step
+            ));
+            out!(
+                "  step {:>8}: validation {} / {}, then {} / {}{}",
+                s.step,
+                percent(v.success_rate),
+                percent(v.collision_rate),
+                percent(f.success_rate),
+                percent(f.collision_rate),
+                if s.step == kept.step { "  (kept)" } else { "" }
+            );
+        }
+        crate::run::write_atomic(&dir.finalists(), csv.as_bytes())?;
+    }
+    Ok(Some((kept.weights.clone(), kept.step)))
 }
 
 fn log_row(dir: &RunDir, r: &MetricsRow) {
@@ -826,13 +920,13 @@ fn log_row(dir: &RunDir, r: &MetricsRow) {
 fn finish_run(
     dir: &RunDir,
     cfg: &RunConfig,
-    agent: &AnyAgent,
+    kept: &[u8],
     kept_step: usize,
     rows: &[MetricsRow],
     wall: f64,
 ) -> Result<EvalReport, RunError> {
     let obs = cfg.world.obs_spec();
-    export_both(agent, cfg, dir)?;
+    export_both(kept, cfg, dir)?;
     let n = cfg.final_eval_episodes;
     let read = |e| {
         std::fs::read(dir.weights(e)).map_err(|source| RunError::Io {
@@ -1182,6 +1276,57 @@ fn quantize(args: QuantizeArgs) -> Result<(), RunError> {
     Ok(())
 }
 
+fn select(args: SelectArgs) -> Result<(), RunError> {
+    let dir = RunDir(args.run.clone());
+    let mut ck = read_checkpoint(&dir.checkpoint())?;
+    let mut cfg = read_config(&dir.config())?;
+    if ck.config != cfg {
+        return Err(RunError::Run(format!(
+            "{} does not match the checkpoint's configuration",
+            dir.config().display()
+        )));
+    }
+    if ck.state.step < cfg.train.total_steps {
+        return Err(RunError::Run(format!(
+            "{} has trained {} of its {} steps: finish it first (`train --resume`)",
+            dir.0.display(),
+            ck.state.step,
+            cfg.train.total_steps
+        )));
+    }
+    cfg.train.finalists = args.finalists;
+    cfg.train.final_validation_episodes = if args.finalists > 1 {
+        args.final_validation_episodes
+    } else {
+        0
+    };
+    cfg.validate()?;
+    let mut finalists = Finalists::default();
+    for row in &ck.state.metrics {
+        finalists.offer(cfg.train.finalists, row.step, row.eval, || {
+            let path = dir.snapshot(row.step);
+            std::fs::read(&path).map_err(|source| RunError::Io {
+                what: "cannot read the snapshot (was the run trained with --snapshots?)",
+                path: path.display().to_string(),
+                source,
+            })
+        })?;
+    }
+    let Some((kept, kept_step)) = pick_finalist(&dir, &cfg, &finalists)? else {
+        return Err(RunError::Run(format!(
+            "{} has no evaluations",
+            dir.0.display()
+        )));
+    };
+    ck.config = cfg.clone();
+    ck.finalists = finalists;
+    write_checkpoint(&dir.checkpoint(), &ck)?;
+    write_config(&dir.config(), &cfg)?;
+    let wall = ck.state.metrics.last().map_or(0.0, |r| r.wall_seconds);
+    finish_run(&dir, &cfg, &kept, kept_step, &ck.state.metrics, wall)?;
+    Ok(())
+}
+
 fn upgrade(args: UpgradeArgs) -> Result<(), RunError> {
     if let Some(run) = &args.run {
         upgrade_checkpoint(&RunDir(run.clone()))?;
@@ -1214,11 +1359,22 @@ fn upgrade_checkpoint(dir: &RunDir) -> Result<(), RunError> {
     let before = size(&path);
     let ck = read_checkpoint(&path)?;
     if matches!(ck.experience, Experience::Actions(_)) {
-        out!("{}: already keeps the run's actions", path.display());
+        if crate::run::is_current_checkpoint(&path)? {
+            out!("{}: already keeps the run's actions", path.display());
+        } else {
+            write_checkpoint(&path, &ck)?;
+            out!(
+                "{}: rewritten in the current layout, its best evaluation's policy as its one \
+                 finalist ({} → {} bytes)",
+                path.display(),
+                before,
+                size(&path)
+            );
+        }
         return Ok(());
     }
     let (config, agent) = (ck.config.clone(), ck.agent.clone());
-    let (stored, best) = resumed_trainer(&config, ck)?;
+    let (stored, finalists) = resumed_trainer(&config, ck)?;
     let log = stored.action_log().ok_or_else(|| {
         RunError::Run(format!(
             "{}: its replay buffer has overwritten transitions, so the actions no longer \
@@ -1232,7 +1388,7 @@ fn upgrade_checkpoint(dir: &RunDir) -> Result<(), RunError> {
         agent,
         state: state.clone(),
         experience: Experience::Actions(log),
-        best: None,
+        finalists: Finalists::default(),
     };
     let (rebuilt, _) = resumed_trainer(&config, actions)?;
     if rebuilt.replay != stored.replay || rebuilt.checkpoint_state().pending != state.pending {
@@ -1247,7 +1403,7 @@ fn upgrade_checkpoint(dir: &RunDir) -> Result<(), RunError> {
         agent: rebuilt.agent.snapshot(),
         state,
         experience: rebuilt.experience(),
-        best,
+        finalists,
     };
     write_checkpoint(&path, &ck)?;
     out!(
@@ -1261,17 +1417,17 @@ fn upgrade_checkpoint(dir: &RunDir) -> Result<(), RunError> {
 }
 
 /// The trainer that continues a checkpoint: the run's training world, its agent restored, its
-/// experience and loop state; and the policy it keeps so far.
+/// experience and loop state; and its finalists so far.
 fn resumed_trainer(
     cfg: &RunConfig,
     ck: Checkpoint,
-) -> Result<(Trainer<AnyAgent, NavWorld>, Option<BestPolicy>), RunError> {
+) -> Result<(Trainer<AnyAgent, NavWorld>, Finalists), RunError> {
     let world =
         NavWorld::new(cfg.training_world())?.with_privileged(cfg.agent.td3.privileged_critic);
     let mut agent = AnyAgent::new(cfg, obs_dim(&cfg.world));
     agent.restore(ck.agent).map_err(RunError::Run)?;
     let t = Trainer::resume(cfg.train, agent, world, ck.experience, ck.state)?;
-    Ok((t, ck.best))
+    Ok((t, ck.finalists))
 }
 
 /// Trains (or resumes, or reuses when finished) the run of `algo` and `seed` in a comparison.
@@ -1297,6 +1453,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         privileged_critic: args.privileged_critic,
         n_step: args.n_step,
         mirror: args.mirror,
+        finalists: args.finalists,
         training_episode_steps: args.training_episode_steps,
         memory: args.memory,
         out: Some(out.clone()),
@@ -1949,14 +2106,14 @@ mod tests {
             train_from_file(&config, &run, &[]);
             let rd = RunDir(run.clone());
             let ck = read_checkpoint(&rd.checkpoint()).unwrap();
-            let (t, best) = resumed_trainer(&cfg, ck).unwrap();
+            let (t, finalists) = resumed_trainer(&cfg, ck).unwrap();
             // as an older version wrote it: the buffer itself
             let older = Checkpoint {
                 config: cfg.clone(),
                 agent: t.agent.snapshot(),
                 state: t.checkpoint_state(),
                 experience: Experience::Buffer(t.replay.clone()),
-                best,
+                finalists,
             };
             write_checkpoint(&rd.checkpoint(), &older).unwrap();
             let size = || std::fs::metadata(rd.checkpoint()).unwrap().len();
@@ -1972,10 +2129,7 @@ mod tests {
             assert!(size() * 2 < before, "{} → {} bytes", before, size());
             let back = read_checkpoint(&rd.checkpoint()).unwrap();
             assert!(matches!(back.experience, Experience::Actions(_)));
-            assert_eq!(
-                back.best.as_ref().map(|b| b.step),
-                older.best.map(|b| b.step)
-            );
+            assert_eq!(back.finalists, older.finalists);
             let (rebuilt, _) = resumed_trainer(&cfg, back).unwrap();
             assert_eq!(rebuilt.replay, t.replay);
             assert_eq!(
@@ -1999,6 +2153,7 @@ mod tests {
         let mut cfg = crate::run::tiny_config_for_tests();
         cfg.train.eval_episodes = 2;
         cfg.final_eval_episodes = 2;
+        cfg.train.finalists = 5;
         let config = dir.join("tiny.toml");
         std::fs::write(&config, toml::to_string(&cfg).unwrap()).unwrap();
         let run = dir.join("run");
@@ -2025,12 +2180,74 @@ mod tests {
             read(rd.snapshot(1_200)),
             "learning moved the policy"
         );
-        let kept = read_checkpoint(&rd.checkpoint())
-            .unwrap()
-            .best
-            .unwrap()
-            .step;
-        assert_eq!(read(rd.weights(Encoding::F32)), read(rd.snapshot(kept)));
+        let kept_step = || {
+            let report: serde_json::Value =
+                serde_json::from_slice(&read(rd.report())).expect("report.json");
+            report["kept_step"].as_u64().expect("kept_step") as usize
+        };
+        assert_eq!(
+            read(rd.weights(Encoding::F32)),
+            read(rd.snapshot(kept_step()))
+        );
+        // the finalists are the snapshots of their steps, byte for byte, and the kept policy
+        // is one of them, as finalists.csv says
+        let ck = read_checkpoint(&rd.checkpoint()).unwrap();
+        assert_eq!(ck.finalists.0.len(), cfg.train.finalists.min(steps.len()));
+        for f in &ck.finalists.0 {
+            assert_eq!(f.weights, read(rd.snapshot(f.step)));
+        }
+        let kept_rows = |csv: String| -> Vec<usize> {
+            csv.lines()
+                .skip(1)
+                .filter(|l| l.ends_with(",true"))
+                .map(|l| l.split(',').next().unwrap().parse().unwrap())
+                .collect()
+        };
+        let csv = String::from_utf8(read(rd.finalists())).unwrap();
+        assert_eq!(csv.lines().count(), 1 + ck.finalists.0.len());
+        assert_eq!(kept_rows(csv), [kept_step()]);
+
+        // `select` picks among a finished run's snapshots as train does, and records the
+        // finalists' settings in the configuration and checkpoint
+        let run_str = rd.0.display().to_string();
+        let select = |extra: &[&str]| {
+            let mut cmd = vec!["itd3-train", "select", "--run", run_str.as_str()];
+            cmd.extend(extra);
+            let Some(Command::Select(args)) = Cli::try_parse_from(cmd).unwrap().command else {
+                panic!("not a select command");
+            };
+            super::select(args)
+        };
+        select(&["--finalists", "1"]).unwrap();
+        assert_eq!(read_config(&rd.config()).unwrap().train.finalists, 1);
+        assert_eq!(
+            read_checkpoint(&rd.checkpoint()).unwrap().finalists.0.len(),
+            1
+        );
+        let best_evaluation = ck.finalists.0[0].step;
+        assert_eq!(kept_step(), best_evaluation);
+        assert_eq!(
+            read(rd.weights(Encoding::F32)),
+            read(rd.snapshot(best_evaluation))
+        );
+        select(&["--finalists", "3", "--final-validation-episodes", "2"]).unwrap();
+        let back = read_checkpoint(&rd.checkpoint()).unwrap();
+        assert_eq!(back.config, read_config(&rd.config()).unwrap());
+        assert_eq!(
+            back.finalists, ck.finalists,
+            "the same finalists as train kept"
+        );
+        let csv = String::from_utf8(read(rd.finalists())).unwrap();
+        assert_eq!(kept_rows(csv), [kept_step()]);
+        assert_eq!(
+            read(rd.weights(Encoding::F32)),
+            read(rd.snapshot(kept_step()))
+        );
+        // a snapshot that is missing is named
+        std::fs::remove_file(rd.snapshot(best_evaluation)).unwrap();
+        let e = select(&[]).expect_err("a missing snapshot").to_string();
+        assert!(e.contains("--snapshots"), "{e}");
+        std::fs::write(rd.snapshot(best_evaluation), &ck.finalists.0[0].weights).unwrap();
 
         // `ship` needs the finished run's files, not its checkpoint; a run without its
         // report.json has not finished and is refused
@@ -2066,7 +2283,7 @@ mod tests {
         let meta: crate::report::ship::ShippedFile =
             toml::from_str(&std::fs::read_to_string(weights.join("tiny-f32.toml")).unwrap())
                 .unwrap();
-        assert_eq!((meta.training_steps, meta.kept_step), (1_200, kept));
+        assert_eq!((meta.training_steps, meta.kept_step), (1_200, kept_step()));
         std::fs::remove_file(rd.report()).unwrap();
         let err = ship_it().expect_err("an unfinished run").to_string();
         assert!(err.contains("report.json"), "{err}");

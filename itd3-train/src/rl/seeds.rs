@@ -79,9 +79,18 @@ pub fn eval_episode(eval_seed: u64, k: u64) -> u64 {
 pub enum EpisodeSet {
     /// Held-out test episodes of evaluation set `eval_seed`: what results report.
     Test(u64),
-    /// Validation episodes of the run seeded with `run_seed`: what picks the kept policy.
+    /// Validation episodes of the run seeded with `run_seed`: what every evaluation of the
+    /// run scores.
     Validation(u64),
+    /// The run's final validation episodes: what picks the kept policy among the run's
+    /// finalists. They are validation episodes too, from [`FINAL_VALIDATION_START`] on, so
+    /// no evaluation during training has seen them.
+    FinalValidation(u64),
 }
+
+/// Index of the first validation episode of [`EpisodeSet::FinalValidation`]: far above any
+/// run's `train.eval_episodes`.
+pub const FINAL_VALIDATION_START: u64 = 1 << 32;
 
 impl EpisodeSet {
     /// Seed of episode `k` of the set.
@@ -89,6 +98,7 @@ impl EpisodeSet {
         match self {
             EpisodeSet::Test(s) => eval_episode(s, k),
             EpisodeSet::Validation(s) => validation_episode(s, k),
+            EpisodeSet::FinalValidation(s) => validation_episode(s, FINAL_VALIDATION_START + k),
         }
     }
 }
@@ -109,6 +119,20 @@ mod tests {
         }
         assert_ne!(train_episode(0, 1), train_episode(0, 2));
         assert_ne!(eval_episode(0, 1), eval_episode(1, 1));
+    }
+
+    /// The final validation episodes are validation episodes, and none of them is one of the
+    /// first 100,000 that evaluations during training use.
+    #[test]
+    fn final_validation_episodes_are_unseen_validation_episodes() {
+        let during: std::collections::HashSet<u64> = (0..100_000)
+            .map(|k| EpisodeSet::Validation(3).episode(k))
+            .collect();
+        for k in 0..10_000 {
+            let v = EpisodeSet::FinalValidation(3).episode(k);
+            assert!((VALIDATION_BIT..EVAL_BIT).contains(&v));
+            assert!(!during.contains(&v), "final validation episode {k}");
+        }
     }
 
     /// First `n` uniform draws in `[0, 1)` of the stream seeded by `seed`.

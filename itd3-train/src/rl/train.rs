@@ -55,10 +55,24 @@ pub struct TrainConfig {
     /// it) is the paper's sampling.
     #[serde(default)]
     pub mirror: bool,
+    /// Best evaluations kept as candidates for the policy the run keeps (docs/design.md §2):
+    /// at the end each is validated again on [`Self::final_validation_episodes`] unseen
+    /// validation episodes and the best there is kept. 1 (for files written before it) keeps
+    /// the best evaluation.
+    #[serde(default = "one_finalist")]
+    pub finalists: usize,
+    /// Episodes of the finalists' second validation (0, for files written before it: none).
+    #[serde(default)]
+    pub final_validation_episodes: usize,
 }
 
 /// The default of [`TrainConfig::n_step`].
 fn one_step() -> usize {
+    1
+}
+
+/// The default of [`TrainConfig::finalists`].
+fn one_finalist() -> usize {
     1
 }
 
@@ -74,6 +88,8 @@ impl Default for TrainConfig {
             seed: 0,
             n_step: 1,
             mirror: false,
+            finalists: 1,
+            final_validation_episodes: 0,
         }
     }
 }

@@ -14,6 +14,7 @@
 //! ```
 
 pub mod export;
+pub mod finalists;
 pub mod quantize;
 
 use std::fs;
@@ -32,10 +33,11 @@ use crate::rl::core::AgentState;
 use crate::rl::eval::{evaluate, EvalReport};
 use crate::rl::itd3::{Itd3, Itd3Config};
 use crate::rl::replay::{Batch, ReplayBuffer};
-use crate::rl::seeds::EpisodeSet;
+use crate::rl::seeds::{EpisodeSet, FINAL_VALIDATION_START};
 use crate::rl::td3::Td3;
 use crate::rl::train::{Experience, LoopState, MetricsRow, TrainConfig};
 use crate::run::export::{weight_file, Exportable};
+use crate::run::finalists::{Finalist, Finalists};
 
 /// Share of training (and validation) episodes in procedural rooms unless a run says otherwise:
 /// 0.625, so that with the dead-end offices each of the other four kinds keeps the eighth of
@@ -78,6 +80,19 @@ pub const DEFAULT_ACTION_SEARCH: usize = 8;
 /// Whether runs learn from mirror images of their transitions unless they say otherwise
 /// (`train.mirror`, ours; docs/design.md §3; the README measures it).
 pub const DEFAULT_MIRROR: bool = true;
+
+/// Best evaluations a run validates again at its end to pick the policy it keeps, unless it
+/// says otherwise (`train.finalists`, ours; docs/design.md §2): 1, the best evaluation is
+/// kept. The README measures 5 (`--finalists 5`).
+pub const DEFAULT_FINALISTS: usize = 1;
+
+/// Episodes of that second validation when a run has more than one finalist, unless it says
+/// otherwise (`train.final_validation_episodes`).
+pub const DEFAULT_FINAL_VALIDATION_EPISODES: usize = 2000;
+
+/// The most finalists a run may ask for (`train.finalists`): each is a weight file in memory
+/// and in every checkpoint.
+pub const MAX_FINALISTS: usize = 100;
 
 /// Most candidate actions the action search may compare (`agent.td3.action_search`).
 pub const MAX_ACTION_SEARCH: usize = 1024;
@@ -325,6 +340,13 @@ impl RunConfig {
                 "train.eval_episodes",
                 self.train.eval_episodes,
                 1,
+                FINAL_VALIDATION_START as usize,
+            ),
+            ("train.finalists", self.train.finalists, 1, MAX_FINALISTS),
+            (
+                "train.final_validation_episodes",
+                self.train.final_validation_episodes,
+                0,
                 usize::MAX,
             ),
             ("agent.td3.hidden", self.agent.td3.hidden, 1, max_width),
@@ -526,6 +548,13 @@ impl AnyAgent {
             AnyAgent::Itd3(a) => a.restore(s),
         }
     }
+
+    /// The deployed policy ([`Agent::with_deployed`]: the policy average, if the run keeps
+    /// one) as an f32 weight file: what a snapshot, a finalist and the kept policy are.
+    pub fn deployed_weight_file(&mut self, obs: &ObsSpec) -> Result<Vec<u8>, RunError> {
+        self.with_deployed(|a| weight_file(a, obs, Encoding::F32))
+            .map_err(|e| RunError::Weights(e.to_string()))
+    }
 }
 
 impl Policy for AnyAgent {
@@ -593,8 +622,8 @@ pub struct Checkpoint {
     pub state: LoopState,
     /// Experience: the run's actions, or its replay buffer once that has wrapped.
     pub experience: Experience,
-    /// The policy the run keeps so far (none before the first evaluation).
-    pub best: Option<BestPolicy>,
+    /// The run's best evaluations so far, with their policies (none before the first).
+    pub finalists: Finalists,
 }
 
 /// The oldest checkpoint layout, the whole struct in postcard, still read.
@@ -608,32 +637,30 @@ struct CheckpointV1 {
     best: Option<BestPolicy>,
 }
 
-/// The policy a run keeps and exports: the one with the best validation result
-/// ([`EvalReport::better_than`]) over its evaluations. Validation episodes are disjoint from
-/// the test episodes that results report (see [`crate::rl::seeds`]).
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct BestPolicy {
-    /// Step at which it was evaluated.
-    pub step: usize,
-    /// Its validation result.
-    pub validation: EvalReport,
-    /// The agent at that step.
-    pub agent: AgentState,
+/// What checkpoints before the finalists kept of the policy a run keeps: its best evaluation,
+/// with the whole agent of that step.
+#[derive(Deserialize)]
+#[cfg_attr(test, derive(Serialize))]
+struct BestPolicy {
+    step: usize,
+    validation: EvalReport,
+    agent: AgentState,
 }
 
 impl BestPolicy {
-    /// Keeps `agent` if `row`'s validation result beats the current best (or there is none).
-    pub fn offer(best: &mut Option<BestPolicy>, row: &MetricsRow, agent: &AnyAgent) {
-        if best
-            .as_ref()
-            .is_none_or(|b| row.eval.better_than(&b.validation))
-        {
-            *best = Some(BestPolicy {
-                step: row.step,
-                validation: row.eval,
-                agent: agent.snapshot(),
-            });
-        }
+    /// The one finalist it stands for: its agent's deployed policy as an f32 weight file.
+    fn into_finalists(best: Option<BestPolicy>, cfg: &RunConfig) -> Result<Finalists, RunError> {
+        let Some(b) = best else {
+            return Ok(Finalists::default());
+        };
+        let mut agent = AnyAgent::new(cfg, obs_dim(&cfg.world));
+        agent.restore(b.agent).map_err(RunError::Run)?;
+        let weights = agent.deployed_weight_file(&cfg.world.obs_spec())?;
+        Ok(Finalists(vec![Finalist {
+            step: b.step,
+            validation: b.validation,
+            weights,
+        }]))
     }
 }
 
@@ -668,6 +695,10 @@ impl RunDir {
             Encoding::Int8 => self.0.join("policy-int8.itd3"),
         }
     }
+    /// `finalists.csv`: the finalists' second validation, when there was one.
+    pub fn finalists(&self) -> PathBuf {
+        self.0.join("finalists.csv")
+    }
     /// `plots/`.
     pub fn plots(&self) -> PathBuf {
         self.0.join("plots")
@@ -682,18 +713,26 @@ impl RunDir {
     }
 }
 
-/// First bytes of a checkpoint whose configuration is TOML and whose experience is an
-/// [`Experience`] (the run's actions, or its replay buffer).
-const CHECKPOINT_MAGIC: &[u8; 8] = b"ITD3CK03";
+/// First bytes of a checkpoint whose configuration is TOML, whose experience is an
+/// [`Experience`] (the run's actions, or its replay buffer) and which keeps the run's
+/// [`Finalists`].
+const CHECKPOINT_MAGIC: &[u8; 8] = b"ITD3CK04";
 
-/// First bytes of the layout before it, still read: the configuration as TOML and the replay
-/// buffer itself. A checkpoint with neither magic is the oldest layout, the whole
+/// First bytes of the layout before it, still read: as today's, with the best evaluation's
+/// whole agent in place of the finalists.
+const CHECKPOINT_MAGIC_V3: &[u8; 8] = b"ITD3CK03";
+
+/// First bytes of the layout before that, still read: the configuration as TOML and the
+/// replay buffer itself. A checkpoint with no magic is the oldest layout, the whole
 /// [`CheckpointV1`] in postcard, which begins with the algorithm's variant index (0 or 1).
 const CHECKPOINT_MAGIC_V2: &[u8; 8] = b"ITD3CK02";
 
 /// What follows [`CHECKPOINT_MAGIC`]: the configuration as `config.toml` text, then the rest
 /// of the [`Checkpoint`] in postcard.
-type CheckpointBody = (
+type CheckpointBody = (String, AgentState, LoopState, Experience, Finalists);
+
+/// What follows [`CHECKPOINT_MAGIC_V3`].
+type CheckpointBodyV3 = (
     String,
     AgentState,
     LoopState,
@@ -712,7 +751,8 @@ type CheckpointBodyV2 = (
 
 /// Reads a checkpoint file of any layout. Its configuration is TOML, so a checkpoint written
 /// before a configuration field was added still resumes (the field takes its documented
-/// default, as in an older `config.toml`).
+/// default, as in an older `config.toml`). An older layout's best evaluation becomes the one
+/// finalist.
 pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, RunError> {
     let bytes = fs::read(path).map_err(io("cannot read checkpoint", path))?;
     let bad = |message: String| RunError::Format {
@@ -720,38 +760,62 @@ pub fn read_checkpoint(path: &Path) -> Result<Checkpoint, RunError> {
         path: path.display().to_string(),
         message,
     };
-    let (config, agent, state, experience, best): CheckpointBody =
+    let toml = |config: String| {
+        toml::from_str::<RunConfig>(&config).map_err(|e| bad(format!("its configuration: {e}")))
+    };
+    let (config, agent, state, experience, best) =
         if let Some(body) = bytes.strip_prefix(CHECKPOINT_MAGIC) {
-            postcard::from_bytes(body).map_err(|e| bad(e.to_string()))?
+            let (config, agent, state, experience, finalists): CheckpointBody =
+                postcard::from_bytes(body).map_err(|e| bad(e.to_string()))?;
+            return Ok(Checkpoint {
+                config: toml(config)?,
+                agent,
+                state,
+                experience,
+                finalists,
+            });
+        } else if let Some(body) = bytes.strip_prefix(CHECKPOINT_MAGIC_V3) {
+            let (config, agent, state, experience, best): CheckpointBodyV3 =
+                postcard::from_bytes(body).map_err(|e| bad(e.to_string()))?;
+            (toml(config)?, agent, state, experience, best)
         } else if let Some(body) = bytes.strip_prefix(CHECKPOINT_MAGIC_V2) {
             let (config, agent, state, replay, best): CheckpointBodyV2 =
                 postcard::from_bytes(body).map_err(|e| bad(e.to_string()))?;
-            (config, agent, state, Experience::Buffer(replay), best)
+            (
+                toml(config)?,
+                agent,
+                state,
+                Experience::Buffer(replay),
+                best,
+            )
         } else {
             let v1: CheckpointV1 = postcard::from_bytes(&bytes).map_err(|e| bad(e.to_string()))?;
-            return Ok(Checkpoint {
-                config: v1.config,
-                agent: v1.agent,
-                state: v1.state,
-                experience: Experience::Buffer(v1.replay),
-                best: v1.best,
-            });
+            let replay = Experience::Buffer(v1.replay);
+            (v1.config, v1.agent, v1.state, replay, v1.best)
         };
-    let config = toml::from_str(&config).map_err(|e| bad(format!("its configuration: {e}")))?;
+    let finalists = BestPolicy::into_finalists(best, &config)?;
     Ok(Checkpoint {
         config,
         agent,
         state,
         experience,
-        best,
+        finalists,
     })
 }
 
-/// Writes a checkpoint atomically: eight magic bytes (`ITD3CK03`), the configuration as TOML,
+/// Whether the checkpoint at `path` is of today's layout (`ITD3CK04`).
+pub fn is_current_checkpoint(path: &Path) -> Result<bool, RunError> {
+    let mut magic = [0u8; 8];
+    let mut f = fs::File::open(path).map_err(io("cannot read checkpoint", path))?;
+    use std::io::Read;
+    Ok(f.read_exact(&mut magic).is_ok() && &magic == CHECKPOINT_MAGIC)
+}
+
+/// Writes a checkpoint atomically: eight magic bytes (`ITD3CK04`), the configuration as TOML,
 /// the rest in postcard.
 pub fn write_checkpoint(path: &Path, ck: &Checkpoint) -> Result<(), RunError> {
     let config = config_toml(&ck.config)?;
-    let body = (&config, &ck.agent, &ck.state, &ck.experience, &ck.best);
+    let body = (&config, &ck.agent, &ck.state, &ck.experience, &ck.finalists);
     let mut bytes = CHECKPOINT_MAGIC.to_vec();
     postcard::to_io(&body, &mut bytes)
         .map_err(|e| RunError::Run(format!("cannot encode checkpoint: {e}")))?;
@@ -926,26 +990,29 @@ pub fn evaluate_file(
     episodes: usize,
     seed: u64,
 ) -> Result<EvalReport, RunError> {
-    let mut env = NavWorld::new(world.clone())?;
-    let mut policy = RuntimePolicy::load(bytes, env.obs_spec())?;
-    Ok(evaluate(
-        &mut policy,
-        &mut env,
-        episodes,
-        EpisodeSet::Test(seed),
-        |_, _, _| {},
-    ))
+    evaluate_file_on(bytes, world, episodes, EpisodeSet::Test(seed))
 }
 
-/// Exports an agent's policy into the run directory: f32, and int8 calibrated on the f32
-/// policy's own validation episodes of the run's training world ([`calibrated_int8_of`]).
-pub fn export_both(agent: &AnyAgent, cfg: &RunConfig, dir: &RunDir) -> Result<(), RunError> {
-    let f32_file = weight_file(agent, &cfg.world.obs_spec(), Encoding::F32)
-        .map_err(|e| RunError::Weights(e.to_string()))?;
-    write_atomic(&dir.weights(Encoding::F32), &f32_file)?;
+/// Evaluates a weight file through the runtime on the first `episodes` of `set` in a world.
+pub fn evaluate_file_on(
+    bytes: &[u8],
+    world: &WorldConfig,
+    episodes: usize,
+    set: EpisodeSet,
+) -> Result<EvalReport, RunError> {
+    let mut env = NavWorld::new(world.clone())?;
+    let mut policy = RuntimePolicy::load(bytes, env.obs_spec())?;
+    Ok(evaluate(&mut policy, &mut env, episodes, set, |_, _, _| {}))
+}
+
+/// Writes a run's kept policy into its directory: the f32 weight file, and the int8 one
+/// calibrated on the f32 policy's own validation episodes of the run's training world
+/// ([`calibrated_int8_of`]).
+pub fn export_both(f32_file: &[u8], cfg: &RunConfig, dir: &RunDir) -> Result<(), RunError> {
+    write_atomic(&dir.weights(Encoding::F32), f32_file)?;
     write_atomic(
         &dir.weights(Encoding::Int8),
-        &calibrated_int8_of(&f32_file, cfg)?,
+        &calibrated_int8_of(f32_file, cfg)?,
     )
 }
 
@@ -1016,6 +1083,7 @@ pub(crate) fn tiny_config_for_tests() -> RunConfig {
     cfg.train.warmup_steps = 300;
     cfg.train.eval_every = 400;
     cfg.train.eval_episodes = 1;
+    cfg.train.final_validation_episodes = 2;
     cfg
 }
 
@@ -1391,7 +1459,7 @@ mod tests {
                     agent: t.agent.snapshot(),
                     state: t.checkpoint_state(),
                     experience: t.experience(),
-                    best: None,
+                    finalists: Finalists::default(),
                 };
                 write_checkpoint(&path, &ck).unwrap();
             }
@@ -1473,19 +1541,25 @@ mod tests {
             None,
             LoopState::default(),
         );
-        let mut best = None;
+        let mut finalists = Finalists::default();
+        let obs_spec = cfg.world.obs_spec();
         while t.state.step < 700 {
             if let Some(row) = t.step() {
-                BestPolicy::offer(&mut best, &row, &t.agent);
+                let weights = || t.agent.deployed_weight_file(&obs_spec);
+                finalists.offer(2, row.step, row.eval, weights).unwrap();
             }
         }
-        assert!(best.is_some(), "an evaluation happened before step 700");
+        assert_eq!(
+            finalists.0.len(),
+            1,
+            "an evaluation happened before step 700"
+        );
         let ck = Checkpoint {
             config: cfg.clone(),
             agent: t.agent.snapshot(),
             state: t.checkpoint_state(),
             experience: t.experience(),
-            best: best.clone(),
+            finalists: finalists.clone(),
         };
         assert!(
             matches!(ck.experience, Experience::Actions(_)),
@@ -1501,8 +1575,7 @@ mod tests {
         );
         let back = read_checkpoint(&path).unwrap();
         assert_eq!(back.config, cfg);
-        let step_of = |b: &Option<BestPolicy>| b.as_ref().map(|b| (b.step, b.validation));
-        assert_eq!(step_of(&back.best), step_of(&best));
+        assert_eq!(back.finalists, finalists);
         let mut agent = AnyAgent::new(&cfg, n);
         agent.restore(back.agent).unwrap();
         let obs = vec![0.3; n];
@@ -1577,7 +1650,7 @@ mod tests {
             agent: agent.snapshot(),
             state: LoopState::default(),
             experience: Experience::Buffer(replay.clone()),
-            best: None,
+            finalists: Finalists::default(),
         };
         let dir = std::env::temp_dir().join(format!("itd3-ck-old-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
@@ -1613,6 +1686,47 @@ mod tests {
         let back = read_checkpoint(&path).unwrap();
         assert_eq!(back.config, cfg);
         assert_eq!(buffer_of(back), replay);
+        // the layout before the finalists: its best evaluation's agent becomes the one
+        // finalist, as the weight file that agent deploys
+        let validation = EvalReport {
+            episodes: 3,
+            success_rate: 2.0 / 3.0,
+            collision_rate: 1.0 / 3.0,
+            timeout_rate: 0.0,
+            collision_or_timeout_rate: 1.0 / 3.0,
+            mean_steps_to_goal: Some(12.0),
+            mean_return: 4.5,
+        };
+        let best = BestPolicy {
+            step: 70,
+            validation,
+            agent: agent.snapshot(),
+        };
+        let mut v3 = CHECKPOINT_MAGIC_V3.to_vec();
+        let experience = Experience::Buffer(replay.clone());
+        let v3_body = (
+            &text,
+            agent.snapshot(),
+            LoopState::default(),
+            &experience,
+            Some(best),
+        );
+        postcard::to_io(&v3_body, &mut v3).unwrap();
+        std::fs::write(&path, &v3).unwrap();
+        let back = read_checkpoint(&path).unwrap();
+        let mut deployed = AnyAgent::new(&cfg, n);
+        let weights = deployed
+            .deployed_weight_file(&cfg.world.obs_spec())
+            .unwrap();
+        let one = Finalist {
+            step: 70,
+            validation,
+            weights,
+        };
+        assert_eq!(back.finalists, Finalists(vec![one]));
+        assert!(!is_current_checkpoint(&path).unwrap());
+        write_checkpoint(&path, &back).unwrap();
+        assert!(is_current_checkpoint(&path).unwrap());
         // a checkpoint written before `train.mirror` existed: the field takes its default for
         // older files (off), the run resumes as it was configured
         let mut old = cfg.clone();
