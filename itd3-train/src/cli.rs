@@ -268,6 +268,11 @@ struct TrainArgs {
     /// happened in the mirrored room; `--mirror false` is the paper's sampling.
     #[arg(long, default_value_t = DEFAULT_MIRROR, action = clap::ArgAction::Set)]
     mirror: bool,
+    /// Weight of a floor under the latent's spread (ours, ITD3; docs/design.md §4): VICReg's
+    /// variance term in the encoder loss, so that the latent cannot collapse to one point,
+    /// which the paper's loss allows; 0 is the paper's encoder loss.
+    #[arg(long, default_value_t = 0.0)]
+    latent_variance_weight: f32,
     /// Best evaluations validated again when the run ends, to pick the policy it keeps (ours,
     /// docs/design.md §2): the best of them on `--final-validation-episodes` unseen
     /// validation episodes is kept; 1 keeps the best evaluation.
@@ -354,6 +359,11 @@ struct EvalArgs {
     /// With --failures: draw at most this many episodes.
     #[arg(long, default_value_t = 200, requires = "failures")]
     pictures: usize,
+    /// Also measure how much an ITD3 file's latent varies from state to state over the first
+    /// 20 episodes: the share of its energy that is variance across states (0: the latent has
+    /// collapsed to one point; docs/design.md §4).
+    #[arg(long)]
+    latent: bool,
 }
 
 #[derive(Args)]
@@ -672,6 +682,7 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     cfg.agent.td3.privileged_critic = args.privileged_critic;
     cfg.train.n_step = args.n_step;
     cfg.train.mirror = args.mirror;
+    cfg.agent.latent_variance_weight = args.latent_variance_weight;
     cfg.train.finalists = args.finalists;
     // one finalist is the best evaluation, validated no further
     cfg.train.final_validation_episodes = if args.finalists > 1 {
@@ -1086,6 +1097,19 @@ fn eval(args: EvalArgs) -> Result<(), RunError> {
                 world.name,
                 rates(&r)
             );
+        }
+        if args.latent {
+            match crate::report::latent::latent_spread(&bytes, world, 20, args.seed)? {
+                Some(s) => out!(
+                    "latent on `{}`: {:.2} % of its energy varies across {} states; {} features of {} are flat (std below 0.1)",
+                    world.name,
+                    100.0 * s.share,
+                    s.states,
+                    s.flat_features,
+                    s.latent
+                ),
+                None => out!("a TD3 file has no latent"),
+            }
         }
         results.push((world.name.clone(), r));
     }

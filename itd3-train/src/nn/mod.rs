@@ -18,6 +18,7 @@ mod loss;
 mod mlp;
 mod mmd;
 mod params;
+mod variance_floor;
 
 #[cfg(test)]
 pub(crate) mod gradcheck;
@@ -31,6 +32,7 @@ pub use loss::{mse_backward, mse_forward};
 pub use mlp::{Mlp, MlpTape, OutputActivation};
 pub use mmd::{mean_bandwidth, mmd2_backward, mmd2_forward, MmdTape};
 pub use params::{init_linear, ParamLayout};
+pub use variance_floor::{variance_floor_backward, variance_floor_forward, VARIANCE_EPS};
 
 use faer::{MatMut, MatRef};
 

@@ -3,6 +3,7 @@
 
 pub mod compare;
 pub mod failures;
+pub mod latent;
 pub mod plot;
 pub mod render;
 pub mod ship;

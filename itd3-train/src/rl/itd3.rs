@@ -18,7 +18,10 @@ use rand::rngs::StdRng;
 use rand::SeedableRng;
 use serde::{Deserialize, Serialize};
 
-use crate::nn::{mean_bandwidth, mmd2_backward, mmd2_forward, Linear, MmdTape};
+use crate::nn::{
+    mean_bandwidth, mmd2_backward, mmd2_forward, variance_floor_backward, variance_floor_forward,
+    Linear, MmdTape,
+};
 use crate::rl::core::{ActorCritic, Curiosity, InitialParams, Networks, Weights};
 use crate::rl::latent::{
     ActorTape, CriticTape, EncoderPredictor, EncoderTape, LatentActor, LatentCritic, PredictorTape,
@@ -49,6 +52,23 @@ pub struct Itd3Config {
     /// (half-life `ln 2 / (1 − ρ)` updates). Default 1, the paper's reading.
     #[serde(default = "one")]
     pub intrinsic_max_decay: f32,
+    /// Weight μ of a floor under the latent's spread (ours; docs/design.md §4): the encoder
+    /// loss gains `μ · mean_j max(0, γ − σ_j)`, `σ_j` the batch's standard deviation of latent
+    /// feature `j` and γ [`Self::latent_std_floor`] (VICReg's variance term), so that the
+    /// latent cannot collapse to one point, which the paper's loss allows and our runs reach.
+    /// 0, the default, is the paper's encoder loss.
+    #[serde(default)]
+    pub latent_variance_weight: f32,
+    /// The floor γ under each latent feature's standard deviation (with
+    /// [`Self::latent_variance_weight`] above 0).
+    #[serde(default = "default_std_floor")]
+    pub latent_std_floor: f32,
+}
+
+/// The default of [`Itd3Config::latent_std_floor`]: about the spread the latent of our
+/// 128-wide run had at its widest (500k steps), before it collapsed.
+fn default_std_floor() -> f32 {
+    0.5
 }
 
 fn one() -> f32 {
@@ -68,6 +88,8 @@ impl Default for Itd3Config {
             beta: 0.1,
             lambda: 1.0,
             intrinsic_max_decay: 1.0,
+            latent_variance_weight: 0.0,
+            latent_std_floor: default_std_floor(),
         }
     }
 }
@@ -118,6 +140,7 @@ pub struct LatentWhole {
     dzhat: Vec<f32>,
     dz: Vec<f32>,
     mmd: MmdTape<f32>,
+    std: Vec<f32>,
 }
 
 impl Networks for LatentNets {
@@ -155,6 +178,7 @@ impl Networks for LatentNets {
             dzhat: vec![0.0; n],
             dz: vec![0.0; n],
             mmd: MmdTape::new(rows),
+            std: vec![0.0; self.cfg.latent],
         }
     }
 
@@ -267,6 +291,13 @@ impl Networks for LatentNets {
                 &mut w.dzhat,
                 par,
             );
+        }
+        // + μ mean_j max(0, γ − σ_j) over the online latents (ours; 0 by default)
+        let mu = self.cfg.latent_variance_weight;
+        if mu > 0.0 {
+            let floor = self.cfg.latent_std_floor;
+            loss += mu * variance_floor_forward(&w.zs, full, floor, &mut w.std);
+            variance_floor_backward(&w.zs, full, floor, &w.std, mu, &mut w.dz);
         }
         // scatter the gradients back to the shards
         let mut start = 0;
@@ -531,6 +562,29 @@ mod tests {
                 .for_each(|x| *x = rand::Rng::random_range(&mut rng, -1.0..1.0));
         }
         b
+    }
+
+    /// The variance floor (ours) changes the encoder's update, and in that update nothing
+    /// else: the critics and the actor read the latents of before the step.
+    #[test]
+    fn a_variance_floor_moves_the_encoder_only() {
+        assert_eq!(
+            Itd3Config::default().latent_variance_weight,
+            0.0,
+            "off by default"
+        );
+        let one_update = |weight| {
+            let mut cfg = small();
+            cfg.latent_variance_weight = weight;
+            cfg.latent_std_floor = 5.0;
+            let mut agent = Itd3::new(5, 2, cfg, 6, 1);
+            agent.update(&batch(0));
+            let latent = agent.latent.as_ref().map(|l| l.params.clone());
+            (latent, agent.critics[0].params.clone())
+        };
+        let (paper, with) = (one_update(0.0), one_update(1.0));
+        assert_ne!(with.0, paper.0, "the floor moves the encoder");
+        assert_eq!(with.1, paper.1, "the critics' step is the same");
     }
 
     /// ITD3's action search reads the latent networks on spare tapes: with weight 0 an

@@ -291,6 +291,18 @@ impl RunConfig {
                 0.0,
                 false,
             ),
+            (
+                "agent.latent_variance_weight",
+                self.agent.latent_variance_weight,
+                0.0,
+                true,
+            ),
+            (
+                "agent.latent_std_floor",
+                self.agent.latent_std_floor,
+                0.0,
+                false,
+            ),
         ];
         for (field, v, lo, inclusive) in reals {
             if !v.is_finite() || v < lo || (!inclusive && v == lo) {

@@ -2,7 +2,10 @@
 
 use super::*;
 use crate::nn::gradcheck::{assert_gradients_close, numeric_gradient, random_vec};
-use crate::nn::{mean_bandwidth, mmd2_backward, mmd2_forward, MmdTape};
+use crate::nn::{
+    mean_bandwidth, mmd2_backward, mmd2_forward, variance_floor_backward, variance_floor_forward,
+    MmdTape,
+};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 
@@ -12,6 +15,17 @@ const H: usize = 8;
 const D: usize = 6;
 const B: usize = 4;
 const LAMBDA: f64 = 1.0;
+/// Weight and floor of the latent's variance floor (`Itd3Config::latent_variance_weight`): a
+/// floor above the fixture's spread, so that every feature is below it.
+const MU: f64 = 0.8;
+const FLOOR: f64 = 5.0;
+
+/// Which terms of the encoder loss a check includes.
+#[derive(Clone, Copy, Debug)]
+struct Terms {
+    mmd: bool,
+    floor: bool,
+}
 
 struct Fixture {
     ep: EncoderPredictor,
@@ -35,8 +49,9 @@ fn fixture() -> Fixture {
     }
 }
 
-/// `mean_b ‖P(E(s), a) − z'‖² + λ MMD²(E(s), P(E(s), a))` with `z'` and `h` held fixed.
-fn encoder_loss(f: &Fixture, p: &[f64], z_next: &[f64], h: f64, use_mmd: bool) -> f64 {
+/// `mean_b ‖P(E(s), a) − z'‖² + λ MMD²(E(s), P(E(s), a)) + μ mean_j max(0, γ − σ_j(E(s)))`
+/// with `z'` and `h` held fixed.
+fn encoder_loss(f: &Fixture, p: &[f64], z_next: &[f64], h: f64, terms: Terms) -> f64 {
     let (e, pr) = (&f.ep.encoder, &f.ep.predictor);
     let mut et = EncoderTape::new(e, B);
     e.forward(p, &f.s, &mut et, Par::Seq);
@@ -49,18 +64,23 @@ fn encoder_loss(f: &Fixture, p: &[f64], z_next: &[f64], h: f64, use_mmd: bool) -
         .map(|(a, b)| (a - b).powi(2))
         .sum::<f64>()
         / B as f64;
-    let mmd = if use_mmd {
+    let mmd = if terms.mmd {
         let mut mt = MmdTape::new(B);
         mmd2_forward(&et.z, &pt.out, D, h, &mut mt, Par::Seq)
     } else {
         0.0
     };
-    mse + LAMBDA * mmd
+    let floor = if terms.floor {
+        variance_floor_forward(&et.z, B, FLOOR, &mut [0.0; D])
+    } else {
+        0.0
+    };
+    mse + LAMBDA * mmd + MU * floor
 }
 
 /// The hand-written gradient of [`encoder_loss`], as the ITD3 update computes it; returns the
 /// total and the predictor path's share of W2's gradient.
-fn encoder_grad(f: &Fixture, z_next: &[f64], h: f64, use_mmd: bool) -> (Vec<f64>, Vec<f64>) {
+fn encoder_grad(f: &Fixture, z_next: &[f64], h: f64, terms: Terms) -> (Vec<f64>, Vec<f64>) {
     let (e, pr, p) = (&f.ep.encoder, &f.ep.predictor, &f.p);
     let mut et = EncoderTape::new(e, B);
     e.forward(p, &f.s, &mut et, Par::Seq);
@@ -73,7 +93,7 @@ fn encoder_grad(f: &Fixture, z_next: &[f64], h: f64, use_mmd: bool) -> (Vec<f64>
         .map(|(a, b)| 2.0 * (a - b) / B as f64)
         .collect();
     let mut dz = vec![0.0; B * D];
-    if use_mmd {
+    if terms.mmd {
         let mut mt = MmdTape::new(B);
         mmd2_forward(&et.z, &pt.out, D, h, &mut mt, Par::Seq);
         mmd2_backward(
@@ -86,6 +106,15 @@ fn encoder_grad(f: &Fixture, z_next: &[f64], h: f64, use_mmd: bool) -> (Vec<f64>
             &mut dzhat,
             Par::Seq,
         );
+    }
+    if terms.floor {
+        let mut std = [0.0; D];
+        variance_floor_forward(&et.z, B, FLOOR, &mut std);
+        assert!(
+            std.iter().all(|&s| s < FLOOR),
+            "every feature below the floor"
+        );
+        variance_floor_backward(&et.z, B, FLOOR, &std, MU, &mut dz);
     }
     let mut g = vec![0.0; p.len()];
     pr.backward(p, Some(&mut g), &mut pt, &dzhat, 0..D, Par::Seq);
@@ -105,16 +134,17 @@ fn next_latent(f: &Fixture) -> Vec<f64> {
 }
 
 #[test]
-fn encoder_loss_gradient_with_and_without_mmd() {
+fn encoder_loss_gradient_with_and_without_mmd_and_the_variance_floor() {
     let f = fixture();
     let z_next = next_latent(&f);
     let mut et = EncoderTape::new(&f.ep.encoder, B);
     f.ep.encoder.forward(&f.p, &f.s, &mut et, Par::Seq);
     let h = mean_bandwidth(&et.z, &z_next, B);
-    for use_mmd in [false, true] {
-        let (g, _) = encoder_grad(&f, &z_next, h, use_mmd);
-        let num = numeric_gradient(&f.p, |p| encoder_loss(&f, p, &z_next, h, use_mmd));
-        assert_gradients_close(&format!("encoder loss (mmd {use_mmd})"), &g, &num);
+    for (mmd, floor) in [(false, false), (true, false), (false, true), (true, true)] {
+        let terms = Terms { mmd, floor };
+        let (g, _) = encoder_grad(&f, &z_next, h, terms);
+        let num = numeric_gradient(&f.p, |p| encoder_loss(&f, p, &z_next, h, terms));
+        assert_gradients_close(&format!("encoder loss ({terms:?})"), &g, &num);
     }
 }
 
@@ -122,7 +152,11 @@ fn encoder_loss_gradient_with_and_without_mmd() {
 fn w2_receives_the_gradients_of_both_uses() {
     let f = fixture();
     let z_next = next_latent(&f);
-    let (g, from_predictor) = encoder_grad(&f, &z_next, 1.0, true);
+    let terms = Terms {
+        mmd: true,
+        floor: false,
+    };
+    let (g, from_predictor) = encoder_grad(&f, &z_next, 1.0, terms);
     let l2 = f.ep.encoder.l2;
     let total = &g[l2.offset..l2.offset + l2.params()];
     let from_encoder: Vec<f64> = total
