@@ -585,26 +585,22 @@ fn episode_steps(s: &str) -> Result<usize, String> {
     }
 }
 
-/// An n-step horizon: `1..=MAX_N_STEP`.
-/// A number of finalists: `1..=MAX_FINALISTS`.
-fn finalists(s: &str) -> Result<usize, String> {
+/// A count of at most `max`: `1..=max`.
+fn count_at_most(s: &str, max: usize) -> Result<usize, String> {
     match count(s)? {
-        n if n <= crate::run::MAX_FINALISTS => Ok(n),
-        n => Err(format!(
-            "must be at most {}, got {n}",
-            crate::run::MAX_FINALISTS
-        )),
+        n if n <= max => Ok(n),
+        n => Err(format!("must be at most {max}, got {n}")),
     }
 }
 
+/// A number of finalists: `1..=MAX_FINALISTS`.
+fn finalists(s: &str) -> Result<usize, String> {
+    count_at_most(s, crate::run::MAX_FINALISTS)
+}
+
+/// An n-step horizon: `1..=MAX_N_STEP`.
 fn n_step(s: &str) -> Result<usize, String> {
-    match count(s)? {
-        n if n <= crate::run::MAX_N_STEP => Ok(n),
-        n => Err(format!(
-            "must be at most {}, got {n}",
-            crate::run::MAX_N_STEP
-        )),
-    }
+    count_at_most(s, crate::run::MAX_N_STEP)
 }
 
 /// A world file, or a built-in world by name (`default`, `generated`); the default world if
