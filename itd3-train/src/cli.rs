@@ -26,11 +26,11 @@ use crate::run::export::weight_file;
 use crate::run::finalists::Finalists;
 use crate::run::{
     calibrated_int8_of, create_run_dir, evaluate_file, export_both, io, obs_dim, read_checkpoint,
-    read_config, read_metrics, world_for_weights, write_checkpoint, write_config, write_metrics,
-    Algo, AnyAgent, Checkpoint, PresetName, RunConfig, RunDir, RunError, RuntimePolicy,
-    DEFAULT_ACTION_SEARCH, DEFAULT_DEAD_END_OFFICES, DEFAULT_EXPLORATION_NOISE, DEFAULT_FINALISTS,
-    DEFAULT_FINAL_VALIDATION_EPISODES, DEFAULT_GENERATED_SHARE, DEFAULT_MIRROR, DEFAULT_N_STEP,
-    DEFAULT_PROGRESS_METRIC, DEFAULT_VALUE_CLIP_EVERY,
+    read_config, read_metrics, world_for_weights, write_atomic, write_checkpoint, write_config,
+    write_metrics, Algo, AnyAgent, Checkpoint, PresetName, RunConfig, RunDir, RunError,
+    RuntimePolicy, DEFAULT_ACTION_SEARCH, DEFAULT_DEAD_END_OFFICES, DEFAULT_EXPLORATION_NOISE,
+    DEFAULT_FINALISTS, DEFAULT_FINAL_VALIDATION_EPISODES, DEFAULT_GENERATED_SHARE, DEFAULT_MIRROR,
+    DEFAULT_N_STEP, DEFAULT_PROGRESS_METRIC, DEFAULT_VALUE_CLIP_EVERY,
 };
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -87,6 +87,9 @@ enum Command {
     /// episodes; rewrites its weight files, report and configuration (with the finalists'
     /// settings, so that the run resumes as one trained with them).
     Select(SelectArgs),
+    /// Evaluate every snapshot of a run (`train --snapshots`) on one world, as `eval` does, and
+    /// write the rates by step to `snapshots-WORLD.csv` in the run directory.
+    Sweep(SweepArgs),
     /// Rewrite weight files of an older format version in the current one, in place
     /// (atomically; every value unchanged).
     Upgrade(UpgradeArgs),
@@ -380,6 +383,26 @@ struct SelectArgs {
 }
 
 #[derive(Args)]
+struct SweepArgs {
+    /// Run directory trained with `--snapshots` (finished or not: its `metrics.csv` lists the
+    /// snapshots).
+    #[arg(long)]
+    run: PathBuf,
+    /// World file, or `default` / `generated` for a built-in world; `default` if omitted.
+    #[arg(long)]
+    world: Option<PathBuf>,
+    /// Held-out episodes per snapshot.
+    #[arg(long, default_value_t = 1000, value_parser = count)]
+    episodes: usize,
+    /// Evaluation seed (selects the held-out episodes).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Also measure each ITD3 snapshot's latent spread, as `eval --latent` does.
+    #[arg(long)]
+    latent: bool,
+}
+
+#[derive(Args)]
 struct QuantizeArgs {
     /// The f32 weight file (`policy.itd3` of a run directory, say).
     #[arg(long)]
@@ -642,6 +665,7 @@ pub fn run(cli: Cli) -> ExitCode {
         Some(Command::Export(a)) => export(a),
         Some(Command::Quantize(a)) => quantize(a),
         Some(Command::Select(a)) => select(a),
+        Some(Command::Sweep(a)) => sweep(a),
         Some(Command::Compare(a)) => compare(a),
         Some(Command::Ship(a)) => ship(a),
         Some(Command::Upgrade(a)) => upgrade(a),
@@ -1293,6 +1317,56 @@ fn quantize(args: QuantizeArgs) -> Result<(), RunError> {
     let bytes = calibrated_int8_of(&f32_file, &cfg)?;
     crate::run::write_atomic(&args.out, &bytes)?;
     out!("wrote {} ({} bytes, Int8)", args.out.display(), bytes.len());
+    Ok(())
+}
+
+fn sweep(args: SweepArgs) -> Result<(), RunError> {
+    let dir = RunDir(args.run.clone());
+    let world = load_world(&args.world)?;
+    let metrics = read_metrics(&dir.metrics())?;
+    let mut csv = String::from("step,episodes,success,collision,timeout,latent_share\n");
+    for (i, row) in metrics.iter().enumerate() {
+        let path = dir.snapshot(row.step);
+        let bytes = std::fs::read(&path).map_err(|source| RunError::Io {
+            what: "cannot read the snapshot (was the run trained with --snapshots?)",
+            path: path.display().to_string(),
+            source,
+        })?;
+        // every snapshot of a run bins its scan alike: say how once
+        let world = if i == 0 {
+            binned_for(&world, &bytes)?
+        } else {
+            world_for_weights(&world, &bytes)?.0
+        };
+        let r = evaluate_file(&bytes, &world, args.episodes, args.seed)?;
+        let share = if args.latent {
+            crate::report::latent::latent_spread(&bytes, &world, 20, args.seed)?.map(|s| s.share)
+        } else {
+            None
+        };
+        let share_text = share.map_or(String::new(), |s| format!("{s:.6}"));
+        out!(
+            "step {:>8}: {}{}",
+            row.step,
+            rates(&r),
+            share.map_or(String::new(), |s| format!(
+                ", latent varies in {:.2} %",
+                100.0 * s
+            ))
+        );
+        csv.push_str(&format!(
+            "{},{},{:.4},{:.4},{:.4},{share_text}\n",
+            row.step, r.episodes, r.success_rate, r.collision_rate, r.timeout_rate
+        ));
+    }
+    let path = dir.sweep(&world.name);
+    write_atomic(&path, csv.as_bytes())?;
+    out!(
+        "{} snapshots on `{}` → {}",
+        metrics.len(),
+        world.name,
+        path.display()
+    );
     Ok(())
 }
 
@@ -2268,6 +2342,63 @@ mod tests {
         let e = select(&[]).expect_err("a missing snapshot").to_string();
         assert!(e.contains("--snapshots"), "{e}");
         std::fs::write(rd.snapshot(best_evaluation), &ck.finalists.0[0].weights).unwrap();
+
+        // `sweep` evaluates every snapshot as `eval` does: one row per evaluation, the kept
+        // step's row holds eval's figures for policy.itd3, every row's rates add up, and each
+        // ITD3 snapshot has its latent share
+        let sweep = |extra: &[&str]| {
+            let mut cmd = vec!["itd3-train", "sweep", "--run", run_str.as_str()];
+            cmd.extend(extra);
+            let Some(Command::Sweep(args)) = Cli::try_parse_from(cmd).unwrap().command else {
+                panic!("not a sweep command");
+            };
+            super::sweep(args)
+        };
+        sweep(&["--episodes", "3", "--latent"]).unwrap();
+        let csv = String::from_utf8(read(rd.sweep("default"))).unwrap();
+        let rows: Vec<Vec<&str>> = csv
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').collect())
+            .collect();
+        let swept: Vec<usize> = rows.iter().map(|r| r[0].parse().unwrap()).collect();
+        assert_eq!(swept, steps);
+        for r in &rows {
+            let rate = |i: usize| r[i].parse::<f64>().unwrap();
+            assert_eq!(r[1], "3");
+            assert!((rate(2) + rate(3) + rate(4) - 1.0).abs() < 1e-3, "{r:?}");
+            assert!((0.0..=1.0).contains(&rate(5)), "{r:?}");
+        }
+        let kept_bytes = read(rd.weights(Encoding::F32));
+        let world = world_for_weights(&WorldConfig::default(), &kept_bytes)
+            .unwrap()
+            .0;
+        let kept = evaluate_file(&kept_bytes, &world, 3, 0).unwrap();
+        let kept_row = rows
+            .iter()
+            .find(|r| r[0] == kept_step().to_string())
+            .unwrap();
+        assert_eq!(
+            kept_row[2..5],
+            [
+                format!("{:.4}", kept.success_rate),
+                format!("{:.4}", kept.collision_rate),
+                format!("{:.4}", kept.timeout_rate)
+            ]
+        );
+        assert_eq!(rd.sweep("my lab/2"), rd.0.join("snapshots-my_lab_2.csv"));
+        let middle = read(rd.snapshot(steps[1]));
+        std::fs::remove_file(rd.snapshot(steps[1])).unwrap();
+        let e = sweep(&["--episodes", "1"])
+            .expect_err("a missing snapshot")
+            .to_string();
+        assert!(e.contains("--snapshots"), "{e}");
+        assert_eq!(
+            String::from_utf8(read(rd.sweep("default"))).unwrap(),
+            csv,
+            "a failed sweep leaves the last one's file"
+        );
+        std::fs::write(rd.snapshot(steps[1]), middle).unwrap();
 
         // `ship` needs the finished run's files, not its checkpoint; a run without its
         // report.json has not finished and is refused

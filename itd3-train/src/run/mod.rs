@@ -719,6 +719,21 @@ impl RunDir {
     pub fn policies(&self) -> PathBuf {
         self.0.join("policies")
     }
+    /// `snapshots-WORLD.csv`: every snapshot's rates on a world (`sweep`); characters of the
+    /// world's name other than letters, digits, `-` and `_` become `_`.
+    pub fn sweep(&self, world: &str) -> PathBuf {
+        let name: String = world
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
+        self.0.join(format!("snapshots-{name}.csv"))
+    }
     /// `policies/step-NNNNNNN.itd3`: the f32 policy evaluated at `step`.
     pub fn snapshot(&self, step: usize) -> PathBuf {
         self.policies().join(format!("step-{step:07}.itd3"))
