@@ -345,12 +345,8 @@ struct EvalArgs {
     /// `default` if omitted.
     #[arg(long)]
     world: Option<PathBuf>,
-    /// Held-out episodes.
-    #[arg(long, default_value_t = 1000, value_parser = count)]
-    episodes: usize,
-    /// Evaluation seed (selects the held-out episodes).
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    #[command(flatten)]
+    held_out: HeldOutArgs,
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -382,6 +378,17 @@ struct SelectArgs {
     final_validation_episodes: usize,
 }
 
+/// The held-out test episodes `eval` and `sweep` run a policy on.
+#[derive(Args)]
+struct HeldOutArgs {
+    /// Held-out episodes (per weight file).
+    #[arg(long, default_value_t = 1000, value_parser = count)]
+    episodes: usize,
+    /// Evaluation seed (selects the held-out episodes).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
 #[derive(Args)]
 struct SweepArgs {
     /// Run directory trained with `--snapshots` (finished or not: its `metrics.csv` lists the
@@ -391,12 +398,8 @@ struct SweepArgs {
     /// World file, or `default` / `generated` for a built-in world; `default` if omitted.
     #[arg(long)]
     world: Option<PathBuf>,
-    /// Held-out episodes per snapshot.
-    #[arg(long, default_value_t = 1000, value_parser = count)]
-    episodes: usize,
-    /// Evaluation seed (selects the held-out episodes).
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
+    #[command(flatten)]
+    held_out: HeldOutArgs,
     /// Also measure each ITD3 snapshot's latent spread, as `eval --latent` does.
     #[arg(long)]
     latent: bool,
@@ -1067,11 +1070,11 @@ fn evaluate_failures_file(
     })?;
     let mut env = NavWorld::new(world.clone())?;
     let mut policy = RuntimePolicy::load(bytes, env.obs_spec())?;
-    let set = EpisodeSet::Test(args.seed);
+    let set = EpisodeSet::Test(args.held_out.seed);
     evaluate_failures(
         &mut policy,
         &mut env,
-        args.episodes,
+        args.held_out.episodes,
         set,
         dir,
         args.pictures,
@@ -1097,7 +1100,7 @@ fn eval(args: EvalArgs) -> Result<(), RunError> {
     for world in &worlds {
         let world = &binned_for(world, &bytes)?;
         let r = match &args.failures {
-            None => evaluate_file(&bytes, world, args.episodes, args.seed)?,
+            None => evaluate_file(&bytes, world, args.held_out.episodes, args.held_out.seed)?,
             Some(dir) => {
                 let dir = if all {
                     dir.join(&world.name)
@@ -1119,7 +1122,7 @@ fn eval(args: EvalArgs) -> Result<(), RunError> {
             );
         }
         if args.latent {
-            match crate::report::latent::latent_spread(&bytes, world, 20, args.seed)? {
+            match crate::report::latent::latent_spread(&bytes, world, 20, args.held_out.seed)? {
                 Some(s) => out!(
                     "latent on `{}`: {:.2} % of its energy varies across {} states; {} features of {} are flat (std below 0.1)",
                     world.name,
@@ -1338,9 +1341,10 @@ fn sweep(args: SweepArgs) -> Result<(), RunError> {
         } else {
             world_for_weights(&world, &bytes)?.0
         };
-        let r = evaluate_file(&bytes, &world, args.episodes, args.seed)?;
+        let r = evaluate_file(&bytes, &world, args.held_out.episodes, args.held_out.seed)?;
         let share = if args.latent {
-            crate::report::latent::latent_spread(&bytes, &world, 20, args.seed)?.map(|s| s.share)
+            crate::report::latent::latent_spread(&bytes, &world, 20, args.held_out.seed)?
+                .map(|s| s.share)
         } else {
             None
         };
