@@ -21,7 +21,7 @@ pub enum Arch {
 pub enum Preset {
     /// The paper's widths: hidden 256, latent 256.
     Paper,
-    /// For small controllers: hidden 64, latent 64.
+    /// For small controllers: hidden 128, latent 64.
     Compact,
 }
 
@@ -30,7 +30,7 @@ impl Preset {
     pub const fn hidden(self) -> usize {
         match self {
             Preset::Paper => 256,
-            Preset::Compact => 64,
+            Preset::Compact => 128,
         }
     }
 
@@ -308,14 +308,16 @@ mod tests {
         }
         assert_eq!(s.int8_bytes(), bytes);
         assert_eq!(s.inference_macs(), macs);
-        assert_eq!(s.inference_params(), macs + (64 * 6 + 2));
+        // biases: five hidden layers of 128, the latent's 64, the action's 2
+        assert_eq!(s.inference_params(), macs + (128 * 5 + 64 + 2));
     }
 
     #[test]
     fn sizes_are_const() {
         const S: ModelSpec = ModelSpec::new(Arch::Itd3, Preset::Compact, N);
         const BUF: [f32; S.activation_floats()] = [0.0; S.activation_floats()];
-        assert_eq!(BUF.len(), 64 + 128 + 128 + 2);
+        // z, [h, z], two hidden buffers, the action
+        assert_eq!(BUF.len(), 64 + 192 + 2 * 128 + 2);
     }
 
     #[test]

@@ -27,13 +27,13 @@
 //! | model | flash: weights f32 / int8 (bytes) | RAM: scratch (bytes) | MACs per `act` |
 //! |---|---:|---:|---:|
 //! | ITD3 paper (h 256, d 256) | 1,378,312 / 355,344 | 5,244 | 343,040 |
-//! | ITD3 compact (h 64, d 64) | 98,824 / 27,408 | 1,404 | 24,320 |
+//! | ITD3 compact (h 128, d 64) | 295,688 / 78,864 | 2,172 | 73,216 |
 //! | TD3 paper (h 256) | 295,944 / 77,584 | 2,172 | 73,472 |
-//! | TD3 compact (h 64) | 24,840 / 7,120 | 636 | 6,080 |
+//! | TD3 compact (h 128) | 82,440 / 22,416 | 1,148 | 20,352 |
 //!
 //! A policy trained with the observation's traces (`itd3_core::Memory::TRACES`, 32 features)
-//! has three more inputs to its first layers: ITD3 compact then takes 100,360 / 27,792 bytes of
-//! flash and 1,416 bytes of scratch, and the caller keeps a 24-byte `itd3_core::History`.
+//! has three more inputs to its first layers: ITD3 compact then takes 298,760 / 79,632 bytes of
+//! flash and 2,184 bytes of scratch, and the caller keeps a 24-byte `itd3_core::History`.
 //!
 //! Flash holds the weight file (the tensor bytes above plus a header of a few hundred bytes)
 //! and the code; RAM is the `Policy` value: its scratch (`4 · scratch_floats`) plus the
@@ -43,10 +43,10 @@
 //! ## Measured on a Cortex-M4F (`itd3-firmware`, QEMU `mps2-an386`, release build)
 //!
 //! - Code: the whole golden-vector firmware (runtime, semihosting, formatting, startup) is
-//!   41,108 bytes of `.text`; the no-panic firmware (load + `act` only) is 17,604 bytes.
-//! - RAM: `Policy` for ITD3 compact is 1,676 bytes (on the stack; `.data` 0, `.bss` 8).
-//! - Instructions per `act`, ITD3 compact (`itd3-firmware/count-instructions.sh`): 104,306
-//!   with f32 weights, 155,373 with int8. The f32 inner loop is two `vldr` and one `vmla` per
+//!   40,624 bytes of `.text`; the no-panic firmware (load + `act` only) is 20,572 bytes.
+//! - RAM: `Policy` for ITD3 compact is 2,456 bytes (on the stack; `.data` 0, `.bss` 8).
+//! - Instructions per `act`, ITD3 compact (`itd3-firmware/count-instructions.sh`): 280,486
+//!   with f32 weights, 433,965 with int8. The f32 inner loop is two `vldr` and one `vmla` per
 //!   weight, the eight sums staying in FPU registers (weights are read as `&[f32]` in place,
 //!   which the 4-byte alignment of the format allows); the M4F has no int8-to-float SIMD, so
 //!   weight-only int8 adds a sign-extending load, a move and a convert per weight: it saves
@@ -56,7 +56,7 @@
 //!
 //! [`serve::Server`] is the controller's side of `itd3_core::wire`: feed it the bytes a UART
 //! receives and it hands back the reply frame, with the policy's action or a typed error for a
-//! bad frame. Its RAM is fixed by its type: 6,360 bytes for ITD3 compact (a 4,167-byte frame
+//! bad frame. Its RAM is fixed by its type: 6,884 bytes for ITD3 compact (a 4,167-byte frame
 //! buffer, the reply scratch, the policy); a decoded message (4,136 bytes) lives on the stack
 //! while a frame is handled. The `hil` firmwares (`itd3-firmware`, `boards/nrf52840-dk`) are a
 //! UART driver around it, and they link only if the serving loop cannot panic.

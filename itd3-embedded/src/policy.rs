@@ -354,7 +354,7 @@ mod tests {
         assert!(matches!(
             Policy::<'static, 10>::new(bytes),
             Err(Error::ScratchTooSmall {
-                needed: 351,
+                needed: 543,
                 available: 10
             })
         ));
@@ -379,9 +379,9 @@ mod tests {
                 5_244,
                 343_040,
             ),
-            (Arch::Itd3, Preset::Compact, 98_824, 27_408, 1_404, 24_320),
+            (Arch::Itd3, Preset::Compact, 295_688, 78_864, 2_172, 73_216),
             (Arch::Td3, Preset::Paper, 295_944, 77_584, 2_172, 73_472),
-            (Arch::Td3, Preset::Compact, 24_840, 7_120, 636, 6_080),
+            (Arch::Td3, Preset::Compact, 82_440, 22_416, 1_148, 20_352),
         ];
         for (arch, preset, f32b, i8b, ram, macs) in rows {
             let m = ModelSpec::new(arch, preset, n);
@@ -403,7 +403,7 @@ mod tests {
         let m = ModelSpec::new(Arch::Itd3, Preset::Compact, traced.obs_dim());
         assert_eq!(
             (m.f32_bytes(), m.int8_bytes(), 4 * scratch_floats(&m)),
-            (100_360, 27_792, 1_416)
+            (298_760, 79_632, 2_184)
         );
         assert_eq!(core::mem::size_of::<History>(), 24);
     }

@@ -206,8 +206,8 @@ struct TrainArgs {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Threads for the updates; by default the preset's (`PresetName::default_threads`: 1
-    /// for compact, whose products are too small to split, 2 for paper). A run is bit for bit
-    /// reproducible for a given thread count.
+    /// for TD3 compact, whose products are too small to split, 2 otherwise). A run is bit for
+    /// bit reproducible for a given thread count.
     #[arg(long, value_parser = count)]
     threads: Option<usize>,
     /// Steps between validation evaluations, metrics rows and checkpoints.
@@ -273,9 +273,10 @@ struct TrainArgs {
     mirror: bool,
     /// Weight of a floor under the latent's spread (ours, ITD3; docs/design.md §4): VICReg's
     /// variance term in the encoder loss, so that the latent cannot collapse to one point,
-    /// which the paper's loss allows; 0 is the paper's encoder loss.
-    #[arg(long, default_value_t = 0.0)]
-    latent_variance_weight: f32,
+    /// which the paper's loss allows; 0 is the paper's encoder loss. By default 1 for the ITD3
+    /// algorithms (`DEFAULT_LATENT_VARIANCE_WEIGHT`); TD3 has no latent.
+    #[arg(long)]
+    latent_variance_weight: Option<f32>,
     /// Best evaluations validated again when the run ends, to pick the policy it keeps (ours,
     /// docs/design.md §2): the best of them on `--final-validation-episodes` unseen
     /// validation episodes is kept; 1 keeps the best evaluation.
@@ -509,6 +510,10 @@ struct CompareArgs {
     /// before it was the default).
     #[arg(long, default_value_t = DEFAULT_MIRROR, action = clap::ArgAction::Set)]
     mirror: bool,
+    /// Weight of the latent's variance floor in every ITD3 run (as `train
+    /// --latent-variance-weight`; 0 for the runs trained before 1 was the default).
+    #[arg(long)]
+    latent_variance_weight: Option<f32>,
     /// Finalists of every run (as `train --finalists`).
     #[arg(long, default_value_t = DEFAULT_FINALISTS, value_parser = finalists)]
     finalists: usize,
@@ -705,7 +710,9 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     cfg.agent.td3.privileged_critic = args.privileged_critic;
     cfg.train.n_step = args.n_step;
     cfg.train.mirror = args.mirror;
-    cfg.agent.latent_variance_weight = args.latent_variance_weight;
+    cfg.agent.latent_variance_weight = args
+        .latent_variance_weight
+        .unwrap_or(cfg.agent.latent_variance_weight);
     cfg.train.finalists = args.finalists;
     // one finalist is the best evaluation, validated no further
     cfg.train.final_validation_episodes = if args.finalists > 1 {
@@ -1551,6 +1558,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         privileged_critic: args.privileged_critic,
         n_step: args.n_step,
         mirror: args.mirror,
+        latent_variance_weight: args.latent_variance_weight,
         finalists: args.finalists,
         training_episode_steps: args.training_episode_steps,
         memory: args.memory,
@@ -1873,6 +1881,7 @@ fn ship(args: ShipArgs) -> Result<(), RunError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::run::DEFAULT_LATENT_VARIANCE_WEIGHT;
 
     #[test]
     fn zero_counts_are_refused_on_the_command_line() {
@@ -1950,15 +1959,55 @@ mod tests {
         assert!(e.contains("train.n_step"), "{e}");
     }
 
-    /// A run updates on its preset's thread count unless `--threads` says otherwise.
+    /// Every ITD3 run has the latent's variance floor unless `--latent-variance-weight` says
+    /// otherwise (0 is the paper's encoder loss); TD3, which has no latent, keeps 0.
+    #[test]
+    fn itd3_runs_have_the_variance_floor_by_default() {
+        let weight = |cmd: &[&str]| match Cli::try_parse_from(cmd).expect("parses").command {
+            Some(Command::Train(t)) => run_config(&t).unwrap().agent.latent_variance_weight,
+            _ => panic!("not a train command"),
+        };
+        assert_eq!(
+            weight(&["itd3-train", "train"]),
+            DEFAULT_LATENT_VARIANCE_WEIGHT
+        );
+        for algo in ["itd3-no-intrinsic", "itd3-no-mmd", "itd3-running-max"] {
+            let w = weight(&["itd3-train", "train", "--algo", algo]);
+            assert_eq!(w, DEFAULT_LATENT_VARIANCE_WEIGHT, "{algo}");
+        }
+        assert_eq!(weight(&["itd3-train", "train", "--algo", "td3"]), 0.0);
+        let paper = ["itd3-train", "train", "--latent-variance-weight", "0"];
+        assert_eq!(weight(&paper), 0.0);
+        let cli = Cli::try_parse_from(["itd3-train", "train", "--latent-variance-weight=-1"]);
+        let Some(Command::Train(t)) = cli.expect("parses").command else {
+            panic!("not a train command");
+        };
+        let e = run_config(&t).and_then(|c| c.validate()).unwrap_err();
+        assert!(
+            e.to_string().contains("agent.latent_variance_weight"),
+            "{e}"
+        );
+    }
+
+    /// A run updates on its preset's thread count for its algorithm unless `--threads` says
+    /// otherwise: one for TD3 compact, two otherwise.
     #[test]
     fn threads_default_to_the_presets() {
         let threads = |cmd: &[&str]| match Cli::try_parse_from(cmd).expect("parses").command {
             Some(Command::Train(t)) => run_config(&t).unwrap().threads,
             _ => panic!("not a train command"),
         };
-        assert_eq!(threads(&["itd3-train", "train"]), 1);
+        assert_eq!(threads(&["itd3-train", "train"]), 2);
+        assert_eq!(threads(&["itd3-train", "train", "--algo", "td3"]), 1);
+        assert_eq!(
+            threads(&["itd3-train", "train", "--algo", "itd3-no-mmd"]),
+            2
+        );
         assert_eq!(threads(&["itd3-train", "train", "--preset", "paper"]), 2);
+        assert_eq!(
+            threads(&["itd3-train", "train", "--preset", "paper", "--algo", "td3"]),
+            2
+        );
         assert_eq!(threads(&["itd3-train", "train", "--threads", "2"]), 2);
         assert_eq!(
             threads(&["itd3-train", "train", "--preset", "paper", "--threads", "1"]),
@@ -2114,8 +2163,8 @@ mod tests {
             ..TrainArgs::default()
         };
         for (args, run, name) in [
-            (itd3, "runs-deo625-itd3/itd3-seed0", "itd3-compact"),
-            (td3, "runs-deo625-td3/td3-seed0", "td3-compact"),
+            (itd3, "runs-h128-vf/itd3-seed0", "itd3-compact"),
+            (td3, "runs-h128-td3/td3-seed0", "td3-compact"),
         ] {
             let dir = root.join("docs/results").join(run);
             let kept = read_config(&dir.join("config.toml")).expect(run);
@@ -2154,6 +2203,7 @@ mod tests {
         assert_eq!(c.action_search, t.action_search);
         assert_eq!(c.privileged_critic, t.privileged_critic);
         assert_eq!(c.n_step, t.n_step);
+        assert_eq!(c.latent_variance_weight, t.latent_variance_weight);
         assert_eq!(c.training_episode_steps, t.training_episode_steps);
         assert_eq!(c.memory, t.memory);
         let memory = |args: &[&str]| match Cli::try_parse_from(args).expect("parses").command {

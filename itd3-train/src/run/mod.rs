@@ -81,6 +81,12 @@ pub const DEFAULT_ACTION_SEARCH: usize = 8;
 /// (`train.mirror`, ours; docs/design.md §3; the README measures it).
 pub const DEFAULT_MIRROR: bool = true;
 
+/// Weight of the variance floor under ITD3's latent unless a run says otherwise
+/// (`agent.latent_variance_weight`, ours; docs/design.md §4): 1, so that the latent cannot
+/// collapse to one point as it does under the paper's loss (0). TD3 has no latent and keeps 0.
+/// Measured in the README ("The latent collapses …").
+pub const DEFAULT_LATENT_VARIANCE_WEIGHT: f32 = 1.0;
+
 /// Best evaluations a run validates again at its end to pick the policy it keeps, unless it
 /// says otherwise (`train.finalists`, ours; docs/design.md §2): 1, the best evaluation is
 /// kept. The README measures 5 (`--finalists 5`).
@@ -168,7 +174,7 @@ pub struct RunConfig {
 pub enum PresetName {
     /// Hidden 256, latent 256.
     Paper,
-    /// Hidden 64, latent 64.
+    /// Hidden 128, latent 64.
     Compact,
 }
 
@@ -181,13 +187,15 @@ impl PresetName {
         }
     }
 
-    /// Threads a run of this preset updates on unless it says otherwise: at the compact
-    /// widths one thread is as fast as two (the README's Speed table: each product is too
-    /// small to split) and leaves the other core free; the paper widths gain from a second.
-    pub fn default_threads(self) -> usize {
-        match self {
-            PresetName::Paper => 2,
-            PresetName::Compact => 1,
+    /// Threads a run of `algo` at this preset updates on unless it says otherwise: two, except
+    /// TD3 at the compact widths, whose products are too small to split (one thread is as fast
+    /// as two and leaves the other core free). ITD3's encoder, predictor and action search make
+    /// its compact update about four times TD3's, and a second thread makes it 1.8 times as
+    /// fast (README, "Twice the width").
+    pub fn default_threads(self, algo: Algo) -> usize {
+        match (self, algo) {
+            (PresetName::Compact, Algo::Td3) => 1,
+            _ => 2,
         }
     }
 }
@@ -206,6 +214,9 @@ impl RunConfig {
         world.reward.progress_metric = DEFAULT_PROGRESS_METRIC;
         agent.td3.value_clip_every = DEFAULT_VALUE_CLIP_EVERY;
         agent.td3.action_search = DEFAULT_ACTION_SEARCH;
+        if algo != Algo::Td3 {
+            agent.latent_variance_weight = DEFAULT_LATENT_VARIANCE_WEIGHT;
+        }
         let train = TrainConfig {
             n_step: DEFAULT_N_STEP,
             mirror: DEFAULT_MIRROR,
@@ -220,7 +231,7 @@ impl RunConfig {
         Self {
             algo,
             preset,
-            threads: preset.default_threads(),
+            threads: preset.default_threads(algo),
             final_eval_episodes: 1000,
             training_episode_steps: None,
             train,
