@@ -10,6 +10,7 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
+use itd3_core::Preset;
 use itd3_train::rl::agent::Agent;
 use itd3_train::rl::itd3::{Itd3, Itd3Config};
 use itd3_train::rl::replay::Batch;
@@ -76,11 +77,12 @@ fn update_flops(itd3: bool, h: usize, d: usize) -> f64 {
 
 fn bench_updates(c: &mut Criterion) {
     let batch = random_batch(BATCH);
-    for (name, itd3, h, d) in [
-        ("td3_paper", false, 256, 256),
-        ("itd3_paper", true, 256, 256),
-        ("itd3_compact", true, 64, 64),
+    for (name, itd3, preset) in [
+        ("td3_paper", false, Preset::Paper),
+        ("itd3_paper", true, Preset::Paper),
+        ("itd3_compact", true, Preset::Compact),
     ] {
+        let (h, d) = (preset.hidden(), preset.latent());
         let mut group = c.benchmark_group(format!("update_{name}_b256"));
         group.throughput(Throughput::Elements(update_flops(itd3, h, d) as u64));
         group.sample_size(if h == 256 && itd3 { 10 } else { 30 });
@@ -114,8 +116,8 @@ fn bench_action_search(c: &mut Criterion) {
     for itd3 in [false, true] {
         for candidates in [0, 8] {
             let mut cfg = Itd3Config::default();
-            cfg.td3.hidden = 64;
-            cfg.latent = 64;
+            cfg.td3.hidden = Preset::Compact.hidden();
+            cfg.latent = Preset::Compact.latent();
             cfg.td3.action_search = candidates;
             let mut agent: Box<dyn Agent + Send> = if itd3 {
                 Box::new(Itd3::new(OBS, ACT, cfg, 0, 1))

@@ -20,8 +20,8 @@ fn main() {
     let mut cfg = Itd3Config::default();
     cfg.td3.action_search = search;
     if preset == "compact" {
-        cfg.td3.hidden = 64;
-        cfg.latent = 64;
+        cfg.td3.hidden = itd3_core::Preset::Compact.hidden();
+        cfg.latent = itd3_core::Preset::Compact.latent();
     }
     let mut b = Batch::new(256, 29, 2);
     for (i, v) in b.obs.iter_mut().enumerate() {
