@@ -1883,6 +1883,14 @@ mod tests {
     use super::*;
     use crate::run::DEFAULT_LATENT_VARIANCE_WEIGHT;
 
+    /// The run configuration of a `train` command line.
+    fn train_config(cmd: &[&str]) -> RunConfig {
+        match Cli::try_parse_from(cmd).expect("parses").command {
+            Some(Command::Train(t)) => run_config(&t).expect("config"),
+            _ => panic!("not a train command"),
+        }
+    }
+
     #[test]
     fn zero_counts_are_refused_on_the_command_line() {
         for args in [
@@ -1963,10 +1971,7 @@ mod tests {
     /// otherwise (0 is the paper's encoder loss); TD3, which has no latent, keeps 0.
     #[test]
     fn itd3_runs_have_the_variance_floor_by_default() {
-        let weight = |cmd: &[&str]| match Cli::try_parse_from(cmd).expect("parses").command {
-            Some(Command::Train(t)) => run_config(&t).unwrap().agent.latent_variance_weight,
-            _ => panic!("not a train command"),
-        };
+        let weight = |cmd: &[&str]| train_config(cmd).agent.latent_variance_weight;
         assert_eq!(
             weight(&["itd3-train", "train"]),
             DEFAULT_LATENT_VARIANCE_WEIGHT
@@ -1978,11 +1983,9 @@ mod tests {
         assert_eq!(weight(&["itd3-train", "train", "--algo", "td3"]), 0.0);
         let paper = ["itd3-train", "train", "--latent-variance-weight", "0"];
         assert_eq!(weight(&paper), 0.0);
-        let cli = Cli::try_parse_from(["itd3-train", "train", "--latent-variance-weight=-1"]);
-        let Some(Command::Train(t)) = cli.expect("parses").command else {
-            panic!("not a train command");
-        };
-        let e = run_config(&t).and_then(|c| c.validate()).unwrap_err();
+        let e = train_config(&["itd3-train", "train", "--latent-variance-weight=-1"])
+            .validate()
+            .unwrap_err();
         assert!(
             e.to_string().contains("agent.latent_variance_weight"),
             "{e}"
@@ -1993,10 +1996,7 @@ mod tests {
     /// otherwise: one for TD3 compact, two otherwise.
     #[test]
     fn threads_default_to_the_presets() {
-        let threads = |cmd: &[&str]| match Cli::try_parse_from(cmd).expect("parses").command {
-            Some(Command::Train(t)) => run_config(&t).unwrap().threads,
-            _ => panic!("not a train command"),
-        };
+        let threads = |cmd: &[&str]| train_config(cmd).threads;
         assert_eq!(threads(&["itd3-train", "train"]), 2);
         assert_eq!(threads(&["itd3-train", "train", "--algo", "td3"]), 1);
         assert_eq!(
@@ -2019,10 +2019,7 @@ mod tests {
     /// written before it existed reads as without it (so older runs rerun as they were).
     #[test]
     fn mirror_is_on_by_default_and_off_for_older_files() {
-        let parse = |cmd: &[&str]| match Cli::try_parse_from(cmd).expect("parses").command {
-            Some(Command::Train(t)) => run_config(&t).unwrap(),
-            _ => panic!("not a train command"),
-        };
+        let parse = train_config;
         assert!(parse(&["itd3-train", "train"]).train.mirror);
         assert!(
             !parse(&["itd3-train", "train", "--mirror", "false"])
@@ -2206,10 +2203,7 @@ mod tests {
         assert_eq!(c.latent_variance_weight, t.latent_variance_weight);
         assert_eq!(c.training_episode_steps, t.training_episode_steps);
         assert_eq!(c.memory, t.memory);
-        let memory = |args: &[&str]| match Cli::try_parse_from(args).expect("parses").command {
-            Some(Command::Train(t)) => run_config(&t).expect("config").world.sensor.memory,
-            _ => panic!("not a train command"),
-        };
+        let memory = |args: &[&str]| train_config(args).world.sensor.memory;
         assert_eq!(memory(&["itd3-train", "train"]), None);
         assert_eq!(
             memory(&["itd3-train", "train", "--memory"]),
