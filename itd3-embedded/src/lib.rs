@@ -43,8 +43,10 @@
 //! ## Measured on a Cortex-M4F (`itd3-firmware`, QEMU `mps2-an386`, release build)
 //!
 //! - Code: the whole golden-vector firmware (runtime, semihosting, formatting, startup) is
-//!   40,624 bytes of `.text`; the no-panic firmware (load + `act` only) is 20,572 bytes.
-//! - RAM: `Policy` for ITD3 compact is 2,456 bytes (on the stack; `.data` 0, `.bss` 8).
+//!   40,608 bytes of `.text`; the no-panic firmware (load + `act` only) is 20,572 bytes.
+//! - RAM: `Policy` for ITD3 compact is 2,456 bytes (on the stack; `.data` 0, `.bss` 8), and a
+//!   serving [`serve::Server`] 6,884 bytes; the golden firmware prints both
+//!   (`cargo run --release --bin golden`).
 //! - Instructions per `act`, ITD3 compact (`itd3-firmware/count-instructions.sh`): 280,486
 //!   with f32 weights, 433,965 with int8. The f32 inner loop is two `vldr` and one `vmla` per
 //!   weight, the eight sums staying in FPU registers (weights are read as `&[f32]` in place,

@@ -8,6 +8,7 @@
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 use itd3_embedded::itd3_core::{Arch, ModelSpec, ObsSpec, Preset};
+use itd3_embedded::serve::Server;
 use itd3_embedded::{scratch_floats, Policy};
 
 /// The weight file, read in place from flash.
@@ -79,11 +80,12 @@ fn run() -> bool {
         }
     }
     hprintln!(
-        "itd3 compact int8: {} golden vectors, max |action difference| {:e}, weights {} bytes in flash, policy {} bytes in RAM",
+        "itd3 compact int8: {} golden vectors, max |action difference| {:e}, weights {} bytes in flash, policy {} bytes in RAM (a serving Server {} bytes)",
         count,
         worst,
         WEIGHTS.len(),
-        core::mem::size_of_val(&policy)
+        core::mem::size_of_val(&policy),
+        core::mem::size_of::<Server<'static, { scratch_floats(&MODEL) }>>()
     );
     worst <= TOLERANCE
 }
