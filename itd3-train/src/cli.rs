@@ -191,7 +191,7 @@ struct TrainArgs {
     /// itd3-running-max (the paper's intrinsic normaliser read literally).
     #[arg(long, value_enum, default_value = "itd3")]
     algo: Algo,
-    /// Network widths: compact (64/64) or paper (256/256).
+    /// Network widths: compact (hidden 128, latent 64) or paper (256/256).
     #[arg(long, value_enum, default_value = "compact")]
     preset: PresetName,
     /// World file (TOML or JSON), or `default` / `generated` for a built-in world; `default`
