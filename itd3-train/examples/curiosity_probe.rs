@@ -9,7 +9,7 @@
 use itd3_train::env::world::{NavWorld, WorldConfig};
 use itd3_train::env::{Env, Outcome};
 use itd3_train::rl::agent::Policy;
-use itd3_train::rl::core::{Networks, Weights};
+use itd3_train::rl::core::{Networks, Weights, INTRINSIC_EPS};
 use itd3_train::rl::replay::Batch;
 use itd3_train::rl::seeds::eval_episode;
 use itd3_train::run::{read_checkpoint, AnyAgent};
@@ -41,12 +41,21 @@ fn main() {
     let mut obs = vec![0.0; n];
     let mut act = [0.0f32; 2];
     let mut outcomes = [0usize; 3];
+    // each transition's forward speed and turn rate as shares of the robot's largest, through
+    // the scaling the world steps with
+    let bounds = world.obs_spec().bounds;
+    let mut speeds: Vec<[f32; 2]> = Vec::new();
     for k in 0..episodes {
         world.reset(eval_episode(0, k), &mut obs);
         loop {
             itd3.act(&obs, &mut act);
             s.extend_from_slice(&obs);
             a.extend_from_slice(&act);
+            let v = bounds.scale(act);
+            speeds.push([
+                v.linear.abs() / bounds.max_linear,
+                v.angular.abs() / bounds.max_angular,
+            ]);
             let step = world.step(&act, &mut obs);
             s2.extend_from_slice(&obs);
             match step.outcome {
@@ -92,8 +101,9 @@ fn main() {
         nets.latents(&w, &batch, &mut tapes, &mut err);
         errors.extend_from_slice(&err[..rows.min(total - start)]);
     }
-    let denom = itd3.intrinsic_max + 1e-8;
-    let bonus: Vec<f32> = errors.iter().map(|e| beta * e / denom).collect();
+    // the update's own bonus: β e / (M + ε)
+    let denom = itd3.intrinsic_max + INTRINSIC_EPS;
+    let bonus: Vec<f32> = errors.iter().map(|&e| beta * (e / denom)).collect();
     let all: f64 = bonus.iter().map(|&b| b as f64).sum();
     println!(
         "{} episodes, {total} transitions (goal {}, collision {}, timeout {}); normaliser M {:.3e}, β {beta}; mean error {:.3e}, mean bonus {:.3e}, largest {:.3e}",
@@ -111,15 +121,7 @@ fn main() {
         for k in 0..BINS.len() - 1 {
             let (lo, hi) = (BINS[k], BINS[k + 1]);
             let picked: Vec<usize> = (0..total)
-                .filter(|&i| {
-                    // the forward command is mapped from [-1, 1] to [0, max]: read it as such
-                    let x = if col == 0 {
-                        (a[i * m] + 1.0) / 2.0
-                    } else {
-                        a[i * m + 1].abs()
-                    };
-                    (lo..hi).contains(&x)
-                })
+                .filter(|&i| (lo..hi).contains(&speeds[i][col]))
                 .collect();
             let c = picked.len().max(1) as f64;
             let e: f64 = picked.iter().map(|&i| errors[i] as f64).sum::<f64>() / c;
