@@ -232,6 +232,11 @@ struct TrainArgs {
     /// path at least 1.3 times the straight line (a curriculum, ours; 0: goals as they fall).
     #[arg(long, default_value_t = 0.0)]
     detour_share: f32,
+    /// Share of training and validation episodes in rooms of dead-end offices that start in
+    /// one office with the goal in the office next door (a curriculum, ours; 0: starts and
+    /// goals as they fall).
+    #[arg(long, default_value_t = 0.0)]
+    neighbour_share: f32,
     /// How the progress reward measures the goal distance during training: `geodesic` (the
     /// shortest free path, ours) or `straight` (the straight line, the paper's reading).
     #[arg(long, value_enum, default_value_t = DEFAULT_PROGRESS_METRIC)]
@@ -474,6 +479,11 @@ struct CompareArgs {
     /// path at least 1.3 times the straight line (a curriculum, ours; 0: goals as they fall).
     #[arg(long, default_value_t = 0.0)]
     detour_share: f32,
+    /// Share of training and validation episodes in rooms of dead-end offices that start in
+    /// one office with the goal in the office next door (a curriculum, ours; 0: starts and
+    /// goals as they fall).
+    #[arg(long, default_value_t = 0.0)]
+    neighbour_share: f32,
     /// How the progress reward measures the goal distance during training: `geodesic` (the
     /// shortest free path, ours) or `straight` (the straight line, the paper's reading).
     #[arg(long, value_enum, default_value_t = DEFAULT_PROGRESS_METRIC)]
@@ -730,6 +740,7 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
             share: args.generated_share,
             dead_end_offices: args.dead_end_offices,
             detour_share: args.detour_share,
+            neighbour_share: args.neighbour_share,
             ..GeneratorConfig::default()
         });
     Ok(cfg)
@@ -1550,6 +1561,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         generated_share: args.generated_share,
         dead_end_offices: args.dead_end_offices,
         detour_share: args.detour_share,
+        neighbour_share: args.neighbour_share,
         progress_metric: args.progress_metric,
         value_clip_every: args.value_clip_every,
         exploration_noise: args.exploration_noise,
@@ -2193,6 +2205,7 @@ mod tests {
         assert_eq!(c.generated_share, t.generated_share);
         assert_eq!(c.dead_end_offices, t.dead_end_offices);
         assert_eq!(c.detour_share, t.detour_share);
+        assert_eq!(c.neighbour_share, t.neighbour_share);
         assert_eq!(c.progress_metric, t.progress_metric);
         assert_eq!(c.value_clip_every, t.value_clip_every);
         assert_eq!(c.exploration_noise, t.exploration_noise);

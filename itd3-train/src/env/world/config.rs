@@ -561,6 +561,7 @@ impl WorldConfig {
             obstacles: self.obstacles,
             start: self.start,
             goal: self.goal,
+            neighbours: Vec::new(),
         };
         layout.add_wall_end_posts(self.wall_end_radius);
         layout

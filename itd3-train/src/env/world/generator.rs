@@ -45,6 +45,12 @@ pub struct GeneratorConfig {
     /// The least ratio of free path to straight line of a detour episode (see
     /// [`Self::detour_share`]).
     pub min_detour: f32,
+    /// Probability that an episode in a room of dead-end offices starts in one office with
+    /// its goal in the office next door, behind the wall they share (ours, a curriculum for
+    /// leaving a dead end the way it came in; docs/design.md §1). Where no such start and
+    /// goal turn up, the episode keeps ordinary ones. 0, the default: starts and goals as
+    /// they fall.
+    pub neighbour_share: f32,
 }
 
 impl Default for GeneratorConfig {
@@ -60,6 +66,7 @@ impl Default for GeneratorConfig {
             office_width: [2.5, 4.5],
             detour_share: 0.0,
             min_detour: 1.3,
+            neighbour_share: 0.0,
         }
     }
 }
@@ -79,6 +86,9 @@ pub struct Layout {
     pub start: Region,
     /// Where goals are drawn.
     pub goal: Region,
+    /// Pairs of dead-end offices side by side, sharing a wall (empty in other rooms): where
+    /// [`GeneratorConfig::neighbour_share`] draws its starts and goals.
+    pub neighbours: Vec<[Region; 2]>,
 }
 
 impl Layout {
@@ -129,6 +139,7 @@ impl GeneratorConfig {
             ("share", self.share, 0.0, 1.0),
             ("detour_share", self.detour_share, 0.0, 1.0),
             ("min_detour", self.min_detour, 1.0, 10.0),
+            ("neighbour_share", self.neighbour_share, 0.0, 1.0),
         ] {
             if !(min..=max).contains(&v) {
                 return Err(invalid(
@@ -167,13 +178,14 @@ impl GeneratorConfig {
             height: h,
         };
         let mut walls = room_walls(w, h);
+        let mut neighbours = Vec::new();
         let kinds = if self.dead_end_offices { 5 } else { 4 };
         match rng.random_range(0..kinds) {
             0 => self.offices(rng, w, h, &mut walls),
             1 => self.corridor(rng, w, h, &mut walls),
             2 => shelves(rng, w, h, &mut walls),
             3 => open_hall(rng, w, h, &mut walls),
-            _ => self.dead_end_offices(rng, w, h, &mut walls),
+            _ => self.dead_end_offices(rng, w, h, &mut walls, &mut neighbours),
         }
         let mut fixed = Vec::new();
         for _ in 0..rng.random_range(0..=self.furniture) {
@@ -197,6 +209,7 @@ impl GeneratorConfig {
             },
             start: region,
             goal: region,
+            neighbours,
         }
     }
 
@@ -250,15 +263,26 @@ impl GeneratorConfig {
     /// room's long side, wall to wall, and on each side of it offices
     /// [`Self::office_width`] wide (2.5–4.5 m by default), each
     /// with one doorway onto the corridor and no other way out. Every office is reachable and
-    /// a dead end: a robot that enters the wrong one has to leave the way it came.
-    fn dead_end_offices(&self, rng: &mut StdRng, w: f32, h: f32, walls: &mut Vec<Segment>) {
+    /// a dead end: a robot that enters the wrong one has to leave the way it came. Each pair
+    /// of offices side by side goes to `neighbours`.
+    fn dead_end_offices(
+        &self,
+        rng: &mut StdRng,
+        w: f32,
+        h: f32,
+        walls: &mut Vec<Segment>,
+        neighbours: &mut Vec<[Region; 2]>,
+    ) {
         let along_x = w >= h;
         let (long, across) = if along_x { (w, h) } else { (h, w) };
-        let segment = |a: [f32; 2], b: [f32; 2]| {
-            if along_x {
-                Segment::new(a, b)
-            } else {
-                Segment::new([a[1], a[0]], [b[1], b[0]])
+        let point = |[a, c]: [f32; 2]| if along_x { [a, c] } else { [c, a] };
+        let segment = |a: [f32; 2], b: [f32; 2]| Segment::new(point(a), point(b));
+        // the office between `along` ends `a0`, `a1` and `across` ends `c0`, `c1`
+        let office = |a0: f32, a1: f32, c0: f32, c1: f32| {
+            let (p, q) = (point([a0, c0]), point([a1, c1]));
+            Region {
+                min: [p[0].min(q[0]), p[1].min(q[1])],
+                max: [p[0].max(q[0]), p[1].max(q[1])],
             }
         };
         // Both sides at least 2 m deep (rooms are at least 6 m across).
@@ -268,6 +292,7 @@ impl GeneratorConfig {
         let [narrowest, widest] = self.office_width;
         for (side, outer) in [(centre - width / 2.0, 0.0), (centre + width / 2.0, across)] {
             let mut at = 0.0;
+            let mut previous: Option<Region> = None;
             while at < long {
                 let mut next = at + rng.random_range(narrowest..=widest);
                 if long - next < narrowest {
@@ -279,6 +304,11 @@ impl GeneratorConfig {
                 if next < long {
                     walls.push(segment([next, side], [next, outer]));
                 }
+                let this = office(at, next, side, outer);
+                if let Some(before) = previous {
+                    neighbours.push([before, this]);
+                }
+                previous = Some(this);
                 at = next;
             }
         }
@@ -487,7 +517,7 @@ mod tests {
         let rng = &mut StdRng::seed_from_u64(seed);
         let (w, h) = (rng.random_range(6.0..=14.0), rng.random_range(6.0..=14.0));
         let mut walls = room_walls(w, h);
-        g.dead_end_offices(rng, w, h, &mut walls);
+        g.dead_end_offices(rng, w, h, &mut walls, &mut Vec::new());
         (w, h, walls)
     }
 

@@ -444,7 +444,26 @@ impl NavWorld {
             }
         }
         let body = self.config.robot.radius;
-        let (start_region, goal_region) = (self.layout.start, self.layout.goal);
+        // the curricula's coins are drawn only when they are on, so that without them every
+        // episode is the one it always was
+        let next_door = match self.config.generator {
+            Some(g)
+                if !relaxed && g.neighbour_share > 0.0 && !self.layout.neighbours.is_empty() =>
+            {
+                (self.rng.random::<f32>() < g.neighbour_share).then(|| {
+                    let pairs = &self.layout.neighbours;
+                    let [a, b] = pairs[self.rng.random_range(0..pairs.len())];
+                    if self.rng.random_bool(0.5) {
+                        (a, b)
+                    } else {
+                        (b, a)
+                    }
+                })
+            }
+            _ => None,
+        };
+        let (start_region, goal_region) =
+            next_door.unwrap_or((self.layout.start, self.layout.goal));
         let (start_gap, goal_gap, min_goal) = if relaxed {
             (config::REGION_CLEARANCE, config::REGION_CLEARANCE, 0.0)
         } else {
@@ -457,10 +476,8 @@ impl NavWorld {
         let start = self.draw_free(&start_region, body + start_gap, |_| true)?;
         let cells = self.free_cells();
         let grid = ReachGrid::from_cells(&cells, start);
-        // the curriculum's coin is drawn only when it is on, so that without it every episode
-        // is the one it always was
         let detour = match self.config.generator {
-            Some(g) if !relaxed && g.detour_share > 0.0 => {
+            Some(g) if !relaxed && next_door.is_none() && g.detour_share > 0.0 => {
                 (self.rng.random::<f32>() < g.detour_share).then_some(g.min_detour)
             }
             _ => None,

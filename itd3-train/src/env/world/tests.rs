@@ -740,6 +740,78 @@ fn a_detour_share_draws_goals_the_way_round() {
         .contains("min_detour"));
 }
 
+/// The next-door curriculum: with `neighbour_share = 1` every episode in a room of dead-end
+/// offices starts in one office with its goal in the office next door, most of them the way
+/// round; every other room draws the episode it drew without the field, bit for bit.
+#[test]
+fn a_neighbour_share_starts_next_door_to_the_goal() {
+    let world = |neighbour_share: f32| {
+        NavWorld::new(WorldConfig {
+            generator: Some(GeneratorConfig {
+                share: 1.0,
+                dead_end_offices: true,
+                neighbour_share,
+                ..GeneratorConfig::default()
+            }),
+            ..WorldConfig::default()
+        })
+        .unwrap()
+    };
+    let (mut plain, mut next_door) = (world(0.0), world(1.0));
+    let mut obs = buf(&plain);
+    let inside = |r: &Region, p: Point2<f32>| {
+        (r.min[0]..=r.max[0]).contains(&p.x) && (r.min[1]..=r.max[1]).contains(&p.y)
+    };
+    let episode = |w: &NavWorld| {
+        let (p, g) = (w.pose(), w.goal());
+        [p.position.x, p.position.y, p.heading, g.x, g.y].map(f32::to_bits)
+    };
+    let (mut offices, mut around) = (0, 0);
+    for seed in 0..200u64 {
+        plain.reset(seed, &mut obs);
+        next_door.reset(seed, &mut obs);
+        let pairs = &next_door.layout.neighbours;
+        assert_eq!(
+            pairs.is_empty(),
+            plain.layout.neighbours.is_empty(),
+            "seed {seed}: the same room"
+        );
+        if pairs.is_empty() {
+            assert_eq!(episode(&plain), episode(&next_door), "seed {seed}");
+            continue;
+        }
+        offices += 1;
+        let (s, g) = (next_door.pose().position, next_door.goal());
+        assert!(
+            pairs
+                .iter()
+                .any(|[a, b]| inside(a, s) && inside(b, g) || inside(b, s) && inside(a, g)),
+            "seed {seed}: start {s:?} and goal {g:?} not in offices side by side"
+        );
+        let straight = (g - s).norm();
+        if next_door
+            .free_path_distance()
+            .is_some_and(|free| free >= 1.3 * straight)
+        {
+            around += 1;
+        }
+    }
+    assert!(offices >= 20, "{offices} rooms of dead-end offices in 200");
+    assert!(
+        2 * around >= offices,
+        "{around} of {offices} next-door episodes the way round"
+    );
+    let bad = GeneratorConfig {
+        neighbour_share: -0.1,
+        ..GeneratorConfig::default()
+    };
+    assert!(bad
+        .validate()
+        .unwrap_err()
+        .to_string()
+        .contains("neighbour_share"));
+}
+
 /// With a goal behind a wall, the straight-line progress reward pays most for driving at the
 /// wall; the geodesic one pays most for driving toward the doorway.
 #[test]
