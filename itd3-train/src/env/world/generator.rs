@@ -47,9 +47,9 @@ pub struct GeneratorConfig {
     pub min_detour: f32,
     /// Probability that an episode in a room of dead-end offices starts in one office with
     /// its goal in the office next door, behind the wall they share (ours, a curriculum for
-    /// leaving a dead end the way it came in; docs/design.md §1). Where no such start and
-    /// goal turn up, the episode keeps ordinary ones. 0, the default: starts and goals as
-    /// they fall.
+    /// leaving a dead end the way it came in; docs/design.md §1). Where a draw finds no start
+    /// or goal in the pair, the layout is drawn again (after the usual number of tries, an
+    /// ordinary episode). 0, the default: starts and goals as they fall.
     pub neighbour_share: f32,
 }
 
