@@ -282,6 +282,10 @@ struct TrainArgs {
     /// algorithms (`DEFAULT_LATENT_VARIANCE_WEIGHT`); TD3 has no latent.
     #[arg(long)]
     latent_variance_weight: Option<f32>,
+    /// Updates over which the curiosity bonus's weight β anneals linearly to 0 (ours, ITD3;
+    /// docs/design.md §4); 0 keeps β constant, the paper's bonus.
+    #[arg(long, default_value_t = 0)]
+    beta_anneal: u64,
     /// Best evaluations validated again when the run ends, to pick the policy it keeps (ours,
     /// docs/design.md §2): the best of them on `--final-validation-episodes` unseen
     /// validation episodes is kept; 1 keeps the best evaluation.
@@ -524,6 +528,9 @@ struct CompareArgs {
     /// --latent-variance-weight`; 0 for the runs trained before 1 was the default).
     #[arg(long)]
     latent_variance_weight: Option<f32>,
+    /// Updates over which β anneals to 0 in every ITD3 run (as `train --beta-anneal`).
+    #[arg(long, default_value_t = 0)]
+    beta_anneal: u64,
     /// Finalists of every run (as `train --finalists`).
     #[arg(long, default_value_t = DEFAULT_FINALISTS, value_parser = finalists)]
     finalists: usize,
@@ -723,6 +730,7 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     cfg.agent.latent_variance_weight = args
         .latent_variance_weight
         .unwrap_or(cfg.agent.latent_variance_weight);
+    cfg.agent.beta_anneal = args.beta_anneal;
     cfg.train.finalists = args.finalists;
     // one finalist is the best evaluation, validated no further
     cfg.train.final_validation_episodes = if args.finalists > 1 {
@@ -1571,6 +1579,7 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         n_step: args.n_step,
         mirror: args.mirror,
         latent_variance_weight: args.latent_variance_weight,
+        beta_anneal: args.beta_anneal,
         finalists: args.finalists,
         training_episode_steps: args.training_episode_steps,
         memory: args.memory,
@@ -2004,6 +2013,17 @@ mod tests {
         );
     }
 
+    /// The bonus keeps the paper's constant β unless `--beta-anneal` gives the updates over
+    /// which it anneals to 0.
+    #[test]
+    fn beta_anneals_only_when_asked() {
+        let anneal = |cmd: &[&str]| train_config(cmd).agent.beta_anneal;
+        assert_eq!(anneal(&["itd3-train", "train"]), 0);
+        let cmd = ["itd3-train", "train", "--beta-anneal", "500000"];
+        assert_eq!(anneal(&cmd), 500_000);
+        assert!(Cli::try_parse_from(["itd3-train", "train", "--beta-anneal", "-1"]).is_err());
+    }
+
     /// A run updates on its preset's thread count for its algorithm unless `--threads` says
     /// otherwise: one for TD3 compact, two otherwise.
     #[test]
@@ -2214,6 +2234,7 @@ mod tests {
         assert_eq!(c.privileged_critic, t.privileged_critic);
         assert_eq!(c.n_step, t.n_step);
         assert_eq!(c.latent_variance_weight, t.latent_variance_weight);
+        assert_eq!(c.beta_anneal, t.beta_anneal);
         assert_eq!(c.training_episode_steps, t.training_episode_steps);
         assert_eq!(c.memory, t.memory);
         let memory = |args: &[&str]| train_config(args).world.sensor.memory;

@@ -173,13 +173,29 @@ impl ValueRange {
     }
 }
 
-/// The curiosity bonus of ITD3 (docs/design.md §4): weight β and normaliser decay ρ.
+/// The curiosity bonus of ITD3 (docs/design.md §4): weight β, normaliser decay ρ and the
+/// updates over which β anneals to 0.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Curiosity {
     /// Weight β of the normalised prediction error.
     pub beta: f32,
     /// Per-update decay ρ of the normaliser `M ← max(ρ M, max e)` (1: a running maximum).
     pub decay: f32,
+    /// Updates `T` over which β falls linearly to 0 (ours): update `u` weighs the bonus by
+    /// `β · max(0, 1 − u / T)`; 0 keeps β constant, the paper's bonus.
+    pub anneal: u64,
+}
+
+impl Curiosity {
+    /// The weight of the bonus at update `u` (counted from 0): β, or with an anneal
+    /// `β · max(0, 1 − u / T)`.
+    pub fn weight(&self, u: u64) -> f32 {
+        if self.anneal == 0 {
+            return self.beta;
+        }
+        let left = 1.0 - u as f64 / self.anneal as f64;
+        (self.beta as f64 * left.max(0.0)) as f32
+    }
 }
 
 /// One view of every network's parameters: the online ones or the target copies.
@@ -744,7 +760,7 @@ impl<N: Networks> Agent for ActorCritic<N> {
             self.intrinsic_max = (c.decay * self.intrinsic_max)
                 .max(batch_max)
                 .max(INTRINSIC_EPS);
-            (c.beta, self.intrinsic_max + INTRINSIC_EPS)
+            (c.weight(self.updates), self.intrinsic_max + INTRINSIC_EPS)
         });
 
         // Step 5: the latent loss over the whole batch.

@@ -52,6 +52,12 @@ pub struct Itd3Config {
     /// (half-life `ln 2 / (1 − ρ)` updates). Default 1, the paper's reading.
     #[serde(default = "one")]
     pub intrinsic_max_decay: f32,
+    /// Updates over which β anneals linearly to 0 (ours; docs/design.md §4): update `u`
+    /// weighs the bonus by `β · max(0, 1 − u / T)`, so that the curiosity that drives early
+    /// exploration no longer pays for turning once the policy exploits. 0, the default, keeps
+    /// β constant, the paper's bonus.
+    #[serde(default)]
+    pub beta_anneal: u64,
     /// Weight μ of a floor under the latent's spread (ours; docs/design.md §4): the encoder
     /// loss gains `μ · mean_j max(0, γ − σ_j)`, `σ_j` the batch's standard deviation of latent
     /// feature `j` and γ [`Self::latent_std_floor`] (VICReg's variance term), so that the
@@ -88,6 +94,7 @@ impl Default for Itd3Config {
             beta: 0.1,
             lambda: 1.0,
             intrinsic_max_decay: 1.0,
+            beta_anneal: 0,
             latent_variance_weight: 0.0,
             latent_std_floor: default_std_floor(),
         }
@@ -505,6 +512,7 @@ impl Itd3 {
         let curiosity = Curiosity {
             beta: cfg.beta,
             decay: cfg.intrinsic_max_decay,
+            anneal: cfg.beta_anneal,
         };
         ActorCritic::from_parts(nets, init, cfg.td3, Some(curiosity), seed, threads)
     }
@@ -807,6 +815,35 @@ mod tests {
         };
         let s = Itd3::new(5, 2, off, 1, 1).update(&batch(0));
         assert_eq!(s.intrinsic_mean, Some(0.0));
+    }
+
+    /// With `beta_anneal = T` the bonus of update `u` is the constant-β bonus times
+    /// `1 − u / T`, and 0 from update `T` on: the latent networks learn from their own loss,
+    /// so both agents see the same errors and normaliser.
+    #[test]
+    fn an_annealed_bonus_falls_linearly_to_zero() {
+        let mut constant = Itd3::new(5, 2, small(), 3, 1);
+        let annealed_cfg = Itd3Config {
+            beta_anneal: 4,
+            ..small()
+        };
+        let mut annealed = Itd3::new(5, 2, annealed_cfg, 3, 1);
+        for u in 0..7u64 {
+            let c = constant.update(&batch(u)).intrinsic_mean.unwrap();
+            let a = annealed.update(&batch(u)).intrinsic_mean.unwrap();
+            assert_eq!(constant.intrinsic_max, annealed.intrinsic_max, "update {u}");
+            assert!(c > 0.0, "update {u}: the constant bonus is alive");
+            let left = (1.0 - u as f32 / 4.0).max(0.0);
+            if left == 0.0 {
+                assert_eq!(a, 0.0, "update {u}: annealed away");
+            } else {
+                let want = c * left;
+                assert!(
+                    (a - want).abs() <= 1e-5 * want,
+                    "update {u}: {a} against {want}"
+                );
+            }
+        }
     }
 
     #[test]
