@@ -181,8 +181,8 @@ pub struct Curiosity {
     pub beta: f32,
     /// Per-update decay ρ of the normaliser `M ← max(ρ M, max e)` (1: a running maximum).
     pub decay: f32,
-    /// Updates `T` over which β falls linearly to 0 (ours): update `u` weighs the bonus by
-    /// `β · max(0, 1 − u / T)`; 0 keeps β constant, the paper's bonus.
+    /// Updates `T` over which β falls linearly to 0 (ours; [`Self::weight`]); 0 keeps β
+    /// constant, the paper's bonus.
     pub anneal: u64,
 }
 
