@@ -194,6 +194,12 @@ struct TrainArgs {
     /// Network widths: compact (hidden 128, latent 64) or paper (256/256).
     #[arg(long, value_enum, default_value = "compact")]
     preset: PresetName,
+    /// Hidden width of every hidden layer, instead of the preset's (`agent.td3.hidden`).
+    #[arg(long, value_parser = count)]
+    hidden: Option<usize>,
+    /// Latent width of ITD3's encoder, instead of the preset's (`agent.latent`; TD3 has none).
+    #[arg(long, value_parser = count)]
+    latent: Option<usize>,
     /// World file (TOML or JSON), or `default` / `generated` for a built-in world; `default`
     /// if omitted.
     #[arg(long)]
@@ -705,6 +711,20 @@ pub fn run(cli: Cli) -> ExitCode {
     }
 }
 
+/// The preset's name, and the widths where the run sets its own (`--hidden`, `--latent`).
+fn widths_label(cfg: &RunConfig) -> String {
+    let p = cfg.preset.preset();
+    let (hidden, latent) = (cfg.agent.td3.hidden, cfg.agent.latent);
+    let latent_differs = cfg.algo != Algo::Td3 && latent != p.latent();
+    if hidden == p.hidden() && !latent_differs {
+        p.name().to_string()
+    } else if cfg.algo == Algo::Td3 {
+        format!("{}, hidden {hidden}", p.name())
+    } else {
+        format!("{}, hidden {hidden}, latent {latent}", p.name())
+    }
+}
+
 fn percent(x: f64) -> String {
     format!("{:.1} %", 100.0 * x)
 }
@@ -713,6 +733,8 @@ fn percent(x: f64) -> String {
 fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     let world = load_world(&args.world)?;
     let mut cfg = RunConfig::new(args.algo, args.preset, world);
+    cfg.agent.td3.hidden = args.hidden.unwrap_or(cfg.agent.td3.hidden);
+    cfg.agent.latent = args.latent.unwrap_or(cfg.agent.latent);
     cfg.threads = args.threads.unwrap_or(cfg.threads);
     cfg.final_eval_episodes = args.final_episodes;
     cfg.train.total_steps = args.steps;
@@ -864,7 +886,7 @@ fn run_training(
     out!(
         "training {} ({}) for {} steps on world `{}` → {}",
         cfg.algo.name(),
-        cfg.preset.preset().name(),
+        widths_label(cfg),
         cfg.train.total_steps,
         cfg.world.name,
         dir.0.display()
@@ -2022,6 +2044,32 @@ mod tests {
         let cmd = ["itd3-train", "train", "--beta-anneal", "500000"];
         assert_eq!(anneal(&cmd), 500_000);
         assert!(Cli::try_parse_from(["itd3-train", "train", "--beta-anneal", "-1"]).is_err());
+    }
+
+    /// The preset gives the widths unless `--hidden` or `--latent` says otherwise; a width past
+    /// what the weight file can hold is refused by name.
+    #[test]
+    fn widths_follow_the_preset_unless_asked() {
+        let widths = |cmd: &[&str]| {
+            let c = train_config(cmd);
+            (c.agent.td3.hidden, c.agent.latent)
+        };
+        assert_eq!(widths(&["itd3-train", "train"]), (128, 64));
+        assert_eq!(
+            widths(&["itd3-train", "train", "--preset", "paper"]),
+            (256, 256)
+        );
+        assert_eq!(
+            widths(&["itd3-train", "train", "--hidden", "256"]),
+            (256, 64)
+        );
+        let cmd = ["itd3-train", "train", "--preset", "paper", "--latent", "32"];
+        assert_eq!(widths(&cmd), (256, 32));
+        assert!(Cli::try_parse_from(["itd3-train", "train", "--hidden", "0"]).is_err());
+        let e = train_config(&["itd3-train", "train", "--hidden", "100000"])
+            .validate()
+            .unwrap_err();
+        assert!(e.to_string().contains("agent.td3.hidden"), "{e}");
     }
 
     /// A run updates on its preset's thread count for its algorithm unless `--threads` says
