@@ -475,6 +475,12 @@ struct CompareArgs {
     /// Threads per run; by default the preset's (as `train --threads`).
     #[arg(long, value_parser = count)]
     threads: Option<usize>,
+    /// Hidden width of every run, instead of the preset's (as `train --hidden`).
+    #[arg(long, value_parser = count)]
+    hidden: Option<usize>,
+    /// Latent width of every ITD3 run, instead of the preset's (as `train --latent`).
+    #[arg(long, value_parser = count)]
+    latent: Option<usize>,
     /// Output directory (one run directory per algorithm and seed, plus the comparison).
     #[arg(long, default_value = "runs/compare")]
     out: PathBuf,
@@ -1582,6 +1588,8 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
     let t = TrainArgs {
         algo,
         preset: args.preset,
+        hidden: args.hidden,
+        latent: args.latent,
         world: args.world.clone(),
         steps: args.steps,
         seed,
@@ -1677,6 +1685,12 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
 /// critic.
 fn section_label(world: &str, preset: &str, args: &CompareArgs) -> String {
     let mut label = format!("{world}-{preset}");
+    if let Some(h) = args.hidden {
+        label += &format!("-h{h}");
+    }
+    if let Some(l) = args.latent {
+        label += &format!("-z{l}");
+    }
     if args.generated_share != DEFAULT_GENERATED_SHARE {
         label += &format!("-share{}", args.generated_share);
     }
@@ -2070,6 +2084,15 @@ mod tests {
             .validate()
             .unwrap_err();
         assert!(e.to_string().contains("agent.td3.hidden"), "{e}");
+        // a comparison at other widths is labelled apart
+        let cmd = ["itd3-train", "compare", "--hidden", "256", "--latent", "32"];
+        let Some(Command::Compare(c)) = Cli::try_parse_from(cmd).expect("parses").command else {
+            panic!("not a compare command");
+        };
+        assert_eq!(
+            section_label("office", "compact", &c),
+            "office-compact-h256-z32"
+        );
     }
 
     /// A run updates on its preset's thread count for its algorithm unless `--threads` says
@@ -2283,6 +2306,7 @@ mod tests {
         assert_eq!(c.n_step, t.n_step);
         assert_eq!(c.latent_variance_weight, t.latent_variance_weight);
         assert_eq!(c.beta_anneal, t.beta_anneal);
+        assert_eq!((c.hidden, c.latent), (t.hidden, t.latent));
         assert_eq!(c.training_episode_steps, t.training_episode_steps);
         assert_eq!(c.memory, t.memory);
         let memory = |args: &[&str]| train_config(args).world.sensor.memory;
