@@ -367,8 +367,9 @@ struct EvalArgs {
     #[arg(long)]
     json: bool,
     /// Also write a picture of each failed episode, a table of their causes (`causes.csv`)
-    /// and the outcomes by detour, free path over straight line (`detours.csv`), into this
-    /// directory (with `--world all`, one subdirectory per world).
+    /// and the outcomes by detour, free path over straight line (`detours.csv`), and a row per
+    /// episode with its start, goal, end and outcome (`episodes.csv`), into this directory
+    /// (with `--world all`, one subdirectory per world).
     #[arg(long)]
     failures: Option<PathBuf>,
     /// With --failures: draw at most this many episodes.
@@ -2641,6 +2642,17 @@ mod tests {
                 .map(|l| l.split(',').nth(2).unwrap().parse::<usize>().unwrap())
                 .sum();
             assert_eq!(counted, 4, "{name}: {detours}");
+            let rows =
+                std::fs::read_to_string(dir.join(name).join("episodes.csv")).expect("episodes.csv");
+            // a header and a row per episode, each ended by one outcome
+            assert_eq!(rows.lines().count(), 5, "{name}: {rows}");
+            assert!(
+                rows.lines()
+                    .skip(1)
+                    .all(|l| ["goal", "collision", "timeout"]
+                        .contains(&l.split(',').nth(8).unwrap())),
+                "{name}: {rows}"
+            );
         }
         let _ = std::fs::remove_dir_all(&dir);
     }

@@ -14,6 +14,9 @@
 //! to the goal over the straight line ([`DETOUR_BANDS`]). A mapless policy steers by the
 //! straight-line bearing and what its LiDAR shows, so the outcome by detour says how much of
 //! what fails is the way round walls it cannot see past.
+//!
+//! Every episode is also one row of `episodes.csv` (start, goal, where it ended, how, after
+//! how many steps): the table to find *where* in a room episodes fail.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -176,7 +179,15 @@ pub const DETOUR_BANDS: [f32; 5] = [1.0, 1.1, 1.3, 1.6, 2.0];
 
 /// How one episode began and ended.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct EpisodeDetour {
+pub struct EpisodeRecord {
+    /// Where the robot started (world frame, m).
+    pub start: Point2<f32>,
+    /// Where the goal was.
+    pub goal: Point2<f32>,
+    /// Where the robot was when the episode ended.
+    pub end: Point2<f32>,
+    /// Steps it lasted.
+    pub steps: usize,
     /// Free path from the start to the goal over the straight line (`None` if the grid finds
     /// no path, which a generated room never has).
     pub detour: Option<f32>,
@@ -227,8 +238,8 @@ pub struct FailureReport {
     pub eval: EvalReport,
     /// Every failed episode, in order.
     pub failures: Vec<Failure>,
-    /// Every episode's detour and outcome, in order.
-    pub episodes: Vec<EpisodeDetour>,
+    /// Every episode's record, in order.
+    pub episodes: Vec<EpisodeRecord>,
 }
 
 impl FailureReport {
@@ -239,6 +250,35 @@ impl FailureReport {
             *m.entry(f.cause).or_default() += 1;
         }
         m
+    }
+
+    /// One row per episode as CSV:
+    /// `episode,start_x,start_y,goal_x,goal_y,end_x,end_y,detour,outcome,cause,steps` (metres
+    /// in the world frame; `detour` empty where the grid found no path, `cause` empty for a
+    /// success).
+    pub fn episodes_csv(&self) -> String {
+        let mut s = String::from(
+            "episode,start_x,start_y,goal_x,goal_y,end_x,end_y,detour,outcome,cause,steps\n",
+        );
+        let mut failures = self.failures.iter().peekable();
+        for (k, e) in self.episodes.iter().enumerate() {
+            let cause = match failures.next_if(|f| f.episode == k) {
+                Some(f) => f.cause.to_string(),
+                None => String::new(),
+            };
+            let detour = e.detour.map_or(String::new(), |d| format!("{d:.3}"));
+            let outcome = match e.outcome {
+                Outcome::Running => "running",
+                Outcome::Goal => "goal",
+                Outcome::Collision => "collision",
+                Outcome::Timeout => "timeout",
+            };
+            s.push_str(&format!(
+                "{k},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{detour},{outcome},{cause},{}\n",
+                e.start.x, e.start.y, e.goal.x, e.goal.y, e.end.x, e.end.y, e.steps
+            ));
+        }
+        s
     }
 
     /// The table of causes as CSV: `cause,kind,episodes,share` (share of all episodes).
@@ -338,7 +378,8 @@ fn band_end(i: usize) -> Option<f32> {
 
 /// Evaluates `policy` on the first `episodes` of `set` and writes, into `dir`, a picture of
 /// each of the first `max_pictures` failures (`failure-<episode>-<cause>.png`), the table of
-/// causes (`causes.csv`) and the outcomes by detour (`detours.csv`).
+/// causes (`causes.csv`), the outcomes by detour (`detours.csv`) and one row per episode
+/// (`episodes.csv`).
 pub fn evaluate_failures(
     policy: &mut dyn Policy,
     world: &mut NavWorld,
@@ -357,7 +398,12 @@ pub fn evaluate_failures(
             trace = Some((k, EpisodeTrace::begin(w)));
             let straight = (w.goal() - w.pose().position).norm();
             let detour = w.free_path_distance().map(|d| d / straight.max(1e-6));
-            detours.push(EpisodeDetour {
+            let start = w.pose().position;
+            detours.push(EpisodeRecord {
+                start,
+                goal: w.goal(),
+                end: start,
+                steps: 0,
                 detour,
                 outcome: Outcome::Running,
             });
@@ -367,8 +413,10 @@ pub fn evaluate_failures(
             return;
         };
         t.record(w);
-        if outcome != Outcome::Running {
-            if let Some(last) = detours.last_mut() {
+        if let Some(last) = detours.last_mut() {
+            last.end = w.pose().position;
+            last.steps = t.path.len() - 1;
+            if outcome != Outcome::Running {
                 last.outcome = outcome;
             }
         }
@@ -402,6 +450,7 @@ pub fn evaluate_failures(
     for (name, text) in [
         ("causes.csv", report.table_csv()),
         ("detours.csv", report.detour_csv()),
+        ("episodes.csv", report.episodes_csv()),
     ] {
         let file = dir.join(name);
         std::fs::write(&file, text).map_err(|e| RenderError::new(&file, e.to_string()))?;
@@ -532,7 +581,14 @@ mod tests {
             mean_steps_to_goal: Some(10.0),
             mean_return: 0.0,
         };
-        let e = |detour, outcome| EpisodeDetour { detour, outcome };
+        let e = |detour, outcome| EpisodeRecord {
+            start: Point2::new(1.0, 2.0),
+            goal: Point2::new(4.0, 6.0),
+            end: Point2::new(3.0, 5.0),
+            steps: 7,
+            detour,
+            outcome,
+        };
         let report = FailureReport {
             eval,
             failures: Vec::new(),
@@ -557,6 +613,36 @@ mod tests {
         );
         let csv = report.detour_csv();
         assert!(csv.starts_with("detour_from,detour_to,episodes,success,collision,timeout\n1,1.1,3,0.6667,0.3333,0.0000\n"), "{csv}");
+        // one row per episode, the failures' causes on their own rows
+        let failed = |episode, cause| Failure {
+            episode,
+            cause,
+            steps: 7,
+        };
+        let report = FailureReport {
+            failures: vec![failed(2, Cause::WallFace), failed(3, Cause::Circling)],
+            ..report
+        };
+        let rows = report.episodes_csv();
+        let rows: Vec<&str> = rows.lines().collect();
+        assert_eq!(rows.len(), 7, "{rows:?}");
+        assert_eq!(
+            rows[0],
+            "episode,start_x,start_y,goal_x,goal_y,end_x,end_y,detour,outcome,cause,steps"
+        );
+        assert_eq!(
+            rows[1],
+            "0,1.000,2.000,4.000,6.000,3.000,5.000,0.990,goal,,7"
+        );
+        assert_eq!(
+            rows[3],
+            "2,1.000,2.000,4.000,6.000,3.000,5.000,,collision,wall-face,7"
+        );
+        assert_eq!(
+            rows[4],
+            "3,1.000,2.000,4.000,6.000,3.000,5.000,1.200,timeout,circling,7"
+        );
+        assert!(rows[6].ends_with(",7.500,timeout,,7"), "{}", rows[6]);
         assert!(
             csv.trim_end().ends_with("2,inf,2,0.5000,0.0000,0.5000"),
             "{csv}"
