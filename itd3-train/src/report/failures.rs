@@ -389,7 +389,7 @@ pub fn evaluate_failures(
     max_pictures: usize,
 ) -> Result<FailureReport, RenderError> {
     let mut failures = Vec::new();
-    let mut detours = Vec::with_capacity(episodes);
+    let mut records = Vec::with_capacity(episodes);
     let mut trace: Option<(usize, EpisodeTrace)> = None;
     let mut drawn = Ok(());
     let eval = evaluate(policy, world, episodes, set, |k, w, outcome| {
@@ -399,7 +399,7 @@ pub fn evaluate_failures(
             let straight = (w.goal() - w.pose().position).norm();
             let detour = w.free_path_distance().map(|d| d / straight.max(1e-6));
             let start = w.pose().position;
-            detours.push(EpisodeRecord {
+            records.push(EpisodeRecord {
                 start,
                 goal: w.goal(),
                 end: start,
@@ -413,12 +413,14 @@ pub fn evaluate_failures(
             return;
         };
         t.record(w);
-        if let Some(last) = detours.last_mut() {
+        if outcome == Outcome::Running {
+            return;
+        }
+        let steps = t.path.len() - 1;
+        if let Some(last) = records.last_mut() {
             last.end = w.pose().position;
-            last.steps = t.path.len() - 1;
-            if outcome != Outcome::Running {
-                last.outcome = outcome;
-            }
+            last.steps = steps;
+            last.outcome = outcome;
         }
         if matches!(outcome, Outcome::Collision | Outcome::Timeout) {
             let cause = if outcome == Outcome::Collision {
@@ -426,7 +428,6 @@ pub fn evaluate_failures(
             } else {
                 timeout_cause(&t.path)
             };
-            let steps = t.path.len() - 1;
             failures.push(Failure {
                 episode: k,
                 cause,
@@ -445,7 +446,7 @@ pub fn evaluate_failures(
     let report = FailureReport {
         eval,
         failures,
-        episodes: detours,
+        episodes: records,
     };
     for (name, text) in [
         ("causes.csv", report.table_csv()),

@@ -1481,11 +1481,10 @@ mod tests {
             None,
             LoopState::default(),
         );
-        let dir = std::env::temp_dir().join(format!(
-            "itd3-resume-{}-{}",
-            std::process::id(),
-            cfg.threads
-        ));
+        // one directory per call: tests that train side by side must not share a checkpoint
+        static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let dir = std::env::temp_dir().join(format!("itd3-resume-{}-{call}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("checkpoint.bin");
         let mut mid_episode = 0;
@@ -1549,6 +1548,38 @@ mod tests {
                 "{algo:?} on {threads} threads, n-step {n_step}, buffer {capacity}"
             );
         }
+    }
+
+    /// An ablation is ITD3 with one hyper-parameter changed and nothing else: the algorithm's
+    /// name is a label, so a run of `itd3` with that value is the ablation's run, bit for bit
+    /// (the README's final comparison counts the β = 0 runs as `itd3-no-intrinsic`'s).
+    #[test]
+    fn an_ablation_is_itd3_with_one_hyper_parameter_changed() {
+        type Edit = fn(&mut Itd3Config);
+        let cases: [(Algo, Edit); 3] = [
+            (Algo::Itd3NoIntrinsic, |a| a.beta = 0.0),
+            (Algo::Itd3NoMmd, |a| a.lambda = 0.0),
+            (Algo::Itd3RunningMax, |a| a.intrinsic_max_decay = 1.0),
+        ];
+        for (ablation, edit) in cases {
+            let mut edited =
+                RunConfig::new(Algo::Itd3, PresetName::Compact, WorldConfig::default());
+            edit(&mut edited.agent);
+            edited.algo = ablation;
+            assert_eq!(
+                edited,
+                RunConfig::new(ablation, PresetName::Compact, WorldConfig::default()),
+                "{ablation:?}"
+            );
+        }
+        let mut labelled = tiny_config_for_tests();
+        labelled.algo = Algo::Itd3NoIntrinsic;
+        labelled.agent.beta = 0.0;
+        let mut plain = labelled.clone();
+        plain.algo = Algo::Itd3;
+        let (a, _) = train_through(&labelled, None);
+        let (b, _) = train_through(&plain, None);
+        assert_eq!(agent_bits(&a), agent_bits(&b));
     }
 
     #[test]
