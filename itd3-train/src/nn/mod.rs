@@ -13,6 +13,7 @@
 mod activation;
 pub mod adam;
 mod avg_l1;
+mod gru;
 mod linear;
 mod loss;
 mod mlp;
@@ -27,6 +28,7 @@ pub use activation::{
     relu_backward, relu_forward, tanh_backward, tanh_forward, tanh_saturation_penalty_backward,
 };
 pub use avg_l1::AvgL1Norm;
+pub use gru::{Gru, GruTape};
 pub use linear::Linear;
 pub use loss::{mse_backward, mse_forward};
 pub use mlp::{Mlp, MlpTape, OutputActivation};
