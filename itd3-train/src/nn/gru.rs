@@ -313,6 +313,43 @@ mod tests {
         (cell, layout.len())
     }
 
+    /// Forward, then backward with `dh = c` into gradients that start at `start`: the
+    /// parameters', the inputs' and `h0`'s.
+    #[allow(clippy::too_many_arguments)]
+    fn gradients(
+        cell: &Gru,
+        p: &[f64],
+        x: &[f64],
+        h0: &[f64],
+        c: &[f64],
+        steps: usize,
+        rows: usize,
+        start: f64,
+    ) -> [Vec<f64>; 3] {
+        let mut tape = cell.tape(steps, rows);
+        cell.forward(p, x, h0, &mut tape, steps, rows, Par::Seq);
+        let (mut g, mut dx, mut dh0) = (
+            vec![start; p.len()],
+            vec![start; x.len()],
+            vec![start; h0.len()],
+        );
+        let mut dh = c.to_vec();
+        cell.backward(
+            p,
+            Some(&mut g),
+            x,
+            h0,
+            &mut tape,
+            &mut dh,
+            Some(&mut dx),
+            Some(&mut dh0),
+            steps,
+            rows,
+            Par::Seq,
+        );
+        [g, dx, dh0]
+    }
+
     #[test]
     fn forward_matches_the_formulas() {
         let mut rng = StdRng::seed_from_u64(11);
@@ -383,23 +420,7 @@ mod tests {
             cell.forward(p, x, h0, &mut tape, steps, rows, Par::Seq);
             tape.h.iter().zip(&c).map(|(a, b)| a * b).sum::<f64>()
         };
-        let mut tape = cell.tape(steps, rows);
-        cell.forward(&p, &x, &h0, &mut tape, steps, rows, Par::Seq);
-        let (mut g, mut dx, mut dh0) = (vec![0.0; n], vec![0.0; x.len()], vec![0.0; h0.len()]);
-        let mut dh = c.clone();
-        cell.backward(
-            &p,
-            Some(&mut g),
-            &x,
-            &h0,
-            &mut tape,
-            &mut dh,
-            Some(&mut dx),
-            Some(&mut dh0),
-            steps,
-            rows,
-            Par::Seq,
-        );
+        let [g, dx, dh0] = gradients(&cell, &p, &x, &h0, &c, steps, rows, 0.0);
         let numeric = numeric_gradient(&p, |p| loss(p, &x, &h0));
         assert!(
             g[..cell.input.offset].iter().all(|&v| v == 0.0),
@@ -420,26 +441,7 @@ mod tests {
         let x = random_vec(&mut rng, steps * rows * inp);
         let h0 = random_vec(&mut rng, rows * hid);
         let c = random_vec(&mut rng, steps * rows * hid);
-        let run = |g0: f64| {
-            let mut tape = cell.tape(steps, rows);
-            cell.forward(&p, &x, &h0, &mut tape, steps, rows, Par::Seq);
-            let (mut g, mut dx, mut dh0) = (vec![g0; n], vec![g0; x.len()], vec![g0; h0.len()]);
-            let mut dh = c.clone();
-            cell.backward(
-                &p,
-                Some(&mut g),
-                &x,
-                &h0,
-                &mut tape,
-                &mut dh,
-                Some(&mut dx),
-                Some(&mut dh0),
-                steps,
-                rows,
-                Par::Seq,
-            );
-            [g, dx, dh0]
-        };
+        let run = |g0: f64| gradients(&cell, &p, &x, &h0, &c, steps, rows, g0);
         let (from_zero, from_half) = (run(0.0), run(0.5));
         for (a, b) in from_zero.iter().flatten().zip(from_half.iter().flatten()) {
             assert!((b - 0.5 - a).abs() < 1e-12);
