@@ -1,12 +1,15 @@
 //! What the training loop needs from an algorithm (TD3, ITD3) and what evaluation needs from
 //! a policy.
 
-use crate::rl::replay::Batch;
+use crate::rl::replay::{Batch, SequenceSpec};
 
 /// A deterministic policy: observation in, action in `[-1, 1]^m` out.
 pub trait Policy {
     /// Writes the action for `obs` into `action`.
     fn act(&mut self, obs: &[f32], action: &mut [f32]);
+    /// Forgets the episode so far, before a new one: a policy with a memory clears it
+    /// (docs/design.md §3); a memoryless one has nothing to forget.
+    fn reset(&mut self) {}
 }
 
 /// Losses and Q statistics of one update (the paper's figures 1-4).
@@ -36,6 +39,17 @@ pub trait Agent: Policy {
     fn batch_size(&self) -> usize;
     /// The discount `γ` its TD target uses (n-step returns sum rewards with it).
     fn gamma(&self) -> f32;
+    /// How its batches must be drawn as sequences, with transitions of `n_step` steps: `Some`
+    /// for a learner with a memory, whose [`Agent::update`] reads `batch.sequences`.
+    fn sequence_spec(&self, _n_step: usize) -> Option<SequenceSpec> {
+        None
+    }
+    /// The memory the acting policy holds of the episode in progress (empty without one).
+    fn memory_state(&self) -> Vec<f32> {
+        Vec::new()
+    }
+    /// Puts back a [`Agent::memory_state`] taken before (after validation episodes).
+    fn set_memory_state(&mut self, _state: &[f32]) {}
     /// Swaps the parameters of the policy it deploys (validation, export) with the online ones
     /// it explores and learns with; a second call swaps them back. They differ only with a
     /// policy average (`agent.td3.policy_average`; docs/design.md §3); otherwise this does

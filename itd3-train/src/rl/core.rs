@@ -39,8 +39,10 @@ use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use crate::nn::adam::{soft_update, Adam};
+use crate::nn::GruTape;
 use crate::rl::agent::{Agent, Policy, UpdateStats};
-use crate::rl::replay::{split_rows, Batch};
+use crate::rl::memory::{join_one, Memory};
+use crate::rl::replay::{split_rows, Batch, SequenceSpec};
 use crate::rl::seeds::Stream;
 use crate::rl::td3::{Td3Config, SEARCH_SIGMA};
 
@@ -131,6 +133,10 @@ pub struct AgentState {
     pub intrinsic_max: f32,
     /// The value clipping's range and extremes seen.
     pub value_range: ValueRange,
+    /// With a learned memory, the acting policy's state in the episode in progress (the
+    /// memory's network is the last of `nets`); empty without one.
+    #[serde(default)]
+    pub memory_state: Vec<f32>,
 }
 
 /// Value clipping, from TD7 (Fujimoto et al. 2023; docs/design.md §3): the bootstrapped value
@@ -292,7 +298,9 @@ pub trait Networks: Sync {
     );
     /// Step 7: adds the actor's gradient for `dq = ∂L/∂Q₁`, plus `pull = ∂L/∂π(s)` of any
     /// other actor loss, plus the saturation penalty `c Σ u²` on its pre-tanh outputs into
-    /// `g`; no other network gets a gradient.
+    /// `g`, and (if given) the same loss's gradient in the actor's input state into `ds`
+    /// (`(b, inputs)`, for a learned memory to train through); no other network gets a
+    /// gradient.
     #[allow(clippy::too_many_arguments)]
     fn policy_gradient(
         &self,
@@ -303,6 +311,7 @@ pub trait Networks: Sync {
         pull: Option<&[f32]>,
         c: f32,
         g: &mut [f32],
+        ds: Option<&mut [f32]>,
     );
     /// The deterministic action `π(s)` for one observation, on a one-row tape.
     fn act(&self, online: &Weights<'_>, obs: &[f32], t: &mut Self::Tapes, action: &mut [f32]);
@@ -325,6 +334,9 @@ struct Shard<T> {
     critic_grads: [Vec<f32>; 2],
     actor_grad: Vec<f32>,
     latent_grad: Vec<f32>,
+    /// With a learned memory, the actor loss's gradient in the actor's input state,
+    /// `(b, inputs)`; empty without one.
+    d_state: Vec<f32>,
     /// The action search's draws for these rows `(k, b, m)`, `min(Q₁, Q₂)` at `π(s)`, a
     /// candidate and its value, the best action so far and its value, and the pull
     /// `∂L/∂π(s)` towards it: empty without a search.
@@ -370,6 +382,7 @@ impl<T> Shard<T> {
             critic_grads: [vec![0.0; critic], vec![0.0; critic]],
             actor_grad: vec![0.0; actor],
             latent_grad: vec![0.0; latent],
+            d_state: Vec::new(),
             search_noise: searched(search * rows * m),
             policy_q: searched(rows),
             candidate: searched(rows * m),
@@ -460,6 +473,8 @@ pub struct ActorCritic<N: Networks> {
     pub actor: Trainable,
     /// Both critics' parameters and state.
     pub critics: [Trainable; 2],
+    /// The learned memory, if any (docs/design.md §3).
+    pub recurrence: Option<Recurrence>,
     /// Updates done.
     pub updates: u64,
     /// The normaliser `M` of the prediction error (training state: checkpointed).
@@ -478,7 +493,8 @@ pub struct ActorCritic<N: Networks> {
     act_tapes: N::Tapes,
 }
 
-/// Initial parameters: the latent networks' (if any), the actor's, each critic's.
+/// Initial parameters: the latent networks' (if any), the actor's, each critic's, and the
+/// learned memory's (if any).
 pub struct InitialParams {
     /// The latent buffer and its learning rate.
     pub latent: Option<(Vec<f32>, f32)>,
@@ -486,6 +502,53 @@ pub struct InitialParams {
     pub actor: Vec<f32>,
     /// Each critic's.
     pub critics: [Vec<f32>; 2],
+    /// The memory's cell and parameters (trained at the actor's learning rate).
+    pub memory: Option<(Memory, Vec<f32>)>,
+}
+
+/// A learned memory inside the learner: its cell, its network (deployed with the actor, and
+/// trained with it), and its buffers.
+pub struct Recurrence {
+    /// The cell.
+    pub memory: Memory,
+    /// Its parameters, optimiser and (with a policy average) average. Its target copy is not
+    /// used: the TD target reads the online cell's state ([`crate::rl::memory`]).
+    pub net: Trainable,
+    /// The batch with each row's memory joined to its states.
+    joined: Batch,
+    /// `∂L/∂h_t` of every row, `(B, H)`, and the cell's parameter gradient.
+    dh: Vec<f32>,
+    grad: Vec<f32>,
+    /// The acting policy's state in the episode in progress, its one-step tape, and the
+    /// observation joined with it.
+    state: Vec<f32>,
+    tape: GruTape<f32>,
+    joined_obs: Vec<f32>,
+}
+
+impl Recurrence {
+    fn new(memory: Memory, net: Trainable, m: usize) -> Self {
+        let (rows, units) = (memory.rows(), memory.units());
+        Self {
+            joined: Batch::new(rows, memory.state_width(), m),
+            dh: vec![0.0; rows * units],
+            grad: vec![0.0; net.params.len()],
+            state: vec![0.0; units],
+            tape: memory.step_tape(),
+            joined_obs: vec![0.0; memory.state_width()],
+            memory,
+            net,
+        }
+    }
+
+    /// How the replay must draw this learner's batches.
+    pub fn spec(&self, cfg: &Td3Config, n_step: usize) -> SequenceSpec {
+        SequenceSpec {
+            block: cfg.recurrent_block,
+            burn_in: cfg.recurrent_burn_in,
+            lookahead: n_step.max(1) - 1,
+        }
+    }
 }
 
 impl<N: Networks> ActorCritic<N> {
@@ -513,14 +576,24 @@ impl<N: Networks> ActorCritic<N> {
             Trainable::new(c1, cfg.critic_lr),
         ];
         let (n, m) = (nets.obs_dim(), nets.act_dim());
+        let recurrence = init
+            .memory
+            .map(|(memory, p)| Recurrence::new(memory, deployed(p, cfg.actor_lr), m));
         let lens = [
             latent.as_ref().map_or(0, |l| l.params.len()),
             actor.params.len(),
             critics[0].params.len(),
         ];
+        let inputs = n - recurrence.as_ref().map_or(0, |r| r.memory.privileged);
         let shards = split_rows(cfg.batch_size, threads.max(1))
             .into_iter()
-            .map(|(_, rows)| Shard::new(nets.tapes(rows), rows, n, m, lens, cfg.action_search))
+            .map(|(_, rows)| {
+                let mut s = Shard::new(nets.tapes(rows), rows, n, m, lens, cfg.action_search);
+                if recurrence.is_some() {
+                    s.d_state = vec![0.0; rows * inputs];
+                }
+                s
+            })
             .collect();
         // a validated configuration has a finite σ ≥ 0; anything else gets no noise
         let no_noise = Normal::new(0.0, 0.0).expect("σ = 0 is a valid normal");
@@ -537,6 +610,7 @@ impl<N: Networks> ActorCritic<N> {
             latent,
             actor,
             critics,
+            recurrence,
             updates: 0,
             intrinsic_max: INTRINSIC_EPS,
             value_range: ValueRange::START,
@@ -549,11 +623,13 @@ impl<N: Networks> ActorCritic<N> {
         &self.cfg
     }
 
-    /// The networks in checkpoint order: the latent networks (if any), actor, critics.
+    /// The networks in checkpoint order: the latent networks (if any), actor, critics, the
+    /// memory (if any).
     fn networks(&self) -> impl Iterator<Item = &Trainable> {
         self.latent
             .iter()
             .chain([&self.actor, &self.critics[0], &self.critics[1]])
+            .chain(self.recurrence.iter().map(|r| &r.net))
     }
 
     /// Everything an update depends on, for checkpoints.
@@ -567,6 +643,10 @@ impl<N: Networks> ActorCritic<N> {
                 0.0
             },
             value_range: self.value_range,
+            memory_state: self
+                .recurrence
+                .as_ref()
+                .map_or_else(Vec::new, |r| r.state.clone()),
         }
     }
 
@@ -574,10 +654,11 @@ impl<N: Networks> ActorCritic<N> {
     pub fn restore(&mut self, state: AgentState) -> Result<(), String> {
         let want = self.networks().count();
         if state.nets.len() != want {
-            let kind = if self.latent.is_some() {
-                "an ITD3"
-            } else {
-                "a TD3"
+            let kind = match (self.latent.is_some(), self.recurrence.is_some()) {
+                (true, false) => "an ITD3",
+                (false, false) => "a TD3",
+                (true, true) => "an ITD3-with-memory",
+                (false, true) => "a TD3-with-memory",
             };
             return Err(format!(
                 "not {kind} checkpoint: it holds {} networks, {kind} agent has {want}",
@@ -586,6 +667,13 @@ impl<N: Networks> ActorCritic<N> {
         }
         for (current, restored) in self.networks().zip(&state.nets) {
             current.check_same_shape(restored)?;
+        }
+        let units = self.recurrence.as_ref().map_or(0, |r| r.state.len());
+        if state.memory_state.len() != units {
+            return Err(format!(
+                "checkpoint holds a memory state of {} features, the configuration gives {units}",
+                state.memory_state.len()
+            ));
         }
         let mut nets = state.nets.into_iter();
         if let Some(latent) = &mut self.latent {
@@ -596,6 +684,10 @@ impl<N: Networks> ActorCritic<N> {
             nets.next().expect("counted above"),
             nets.next().expect("counted above"),
         ];
+        if let Some(r) = &mut self.recurrence {
+            r.net = nets.next().expect("counted above");
+            r.state = state.memory_state;
+        }
         self.updates = state.updates;
         if self.curiosity.is_some() {
             self.intrinsic_max = state.intrinsic_max;
@@ -687,8 +779,25 @@ impl<N: Networks> Policy for ActorCritic<N> {
     fn act(&mut self, obs: &[f32], action: &mut [f32]) {
         let w = weights(&self.latent, &self.actor, &self.critics, false);
         let (n, m) = (self.nets.obs_dim(), self.nets.act_dim());
-        self.nets
-            .act(&w, &obs[..n], &mut self.act_tapes, &mut action[..m]);
+        match &mut self.recurrence {
+            Some(r) => {
+                let (k, p) = (r.memory.obs, r.memory.privileged);
+                r.memory
+                    .step(&r.net.params, &obs[..k], &mut r.state, &mut r.tape);
+                join_one(&obs[..k + p], &r.state, k, &mut r.joined_obs);
+                self.nets
+                    .act(&w, &r.joined_obs, &mut self.act_tapes, &mut action[..m]);
+            }
+            None => self
+                .nets
+                .act(&w, &obs[..n], &mut self.act_tapes, &mut action[..m]),
+        }
+    }
+
+    fn reset(&mut self) {
+        if let Some(r) = &mut self.recurrence {
+            r.state.fill(0.0);
+        }
     }
 }
 
@@ -701,6 +810,22 @@ impl<N: Networks> Agent for ActorCritic<N> {
         self.cfg.gamma
     }
 
+    fn sequence_spec(&self, n_step: usize) -> Option<SequenceSpec> {
+        self.recurrence.as_ref().map(|r| r.spec(&self.cfg, n_step))
+    }
+
+    fn memory_state(&self) -> Vec<f32> {
+        self.recurrence
+            .as_ref()
+            .map_or_else(Vec::new, |r| r.state.clone())
+    }
+
+    fn set_memory_state(&mut self, state: &[f32]) {
+        if let Some(r) = &mut self.recurrence {
+            r.state.copy_from_slice(state);
+        }
+    }
+
     fn update(&mut self, batch: &Batch) -> UpdateStats {
         let cfg = self.cfg;
         let full = batch.rows;
@@ -711,23 +836,33 @@ impl<N: Networks> Agent for ActorCritic<N> {
         if cfg.action_search > 0 && (self.updates + 1).is_multiple_of(cfg.policy_delay as u64) {
             self.draw_search();
         }
-        let mut start = 0;
-        for shard in &mut self.shards {
-            batch.copy_rows_into(start, &mut shard.batch);
-            start += shard.batch.rows;
-        }
         let threads = self.shards.len();
         let ActorCritic {
             nets,
             latent,
             actor,
             critics,
+            recurrence,
             shards,
             whole,
             curiosity,
             value_range,
             ..
         } = self;
+        // Memory steps 1-2 (crate::rl::memory): each row's states joined with its memory.
+        let source = match recurrence {
+            Some(r) => {
+                r.memory
+                    .forward(&r.net.params, batch, &mut r.joined, Par::Seq);
+                &r.joined
+            }
+            None => batch,
+        };
+        let mut start = 0;
+        for shard in shards.iter_mut() {
+            source.copy_rows_into(start, &mut shard.batch);
+            start += shard.batch.rows;
+        }
         let nets = &*nets;
 
         // Steps 1, 2 and the target critics of step 4, on every shard.
@@ -895,6 +1030,8 @@ impl<N: Networks> Agent for ActorCritic<N> {
                     &s.pull[..]
                 });
                 s.actor_grad.fill(0.0);
+                s.d_state.fill(0.0);
+                let ds = (!s.d_state.is_empty()).then_some(&mut s.d_state[..]);
                 nets.policy_gradient(
                     &on,
                     &s.batch.obs,
@@ -903,6 +1040,7 @@ impl<N: Networks> Agent for ActorCritic<N> {
                     pull,
                     c,
                     &mut s.actor_grad,
+                    ds,
                 );
             });
             actor.adam.step_summed(
@@ -911,6 +1049,25 @@ impl<N: Networks> Agent for ActorCritic<N> {
                 |k| &shards[k].actor_grad,
                 threads,
             );
+            // Memory step 3: the actor's loss through time into the cell.
+            if let Some(r) = recurrence {
+                let (k, units) = (r.memory.obs, r.memory.units());
+                let mut start = 0;
+                for s in shards.iter() {
+                    let rows = s.batch.rows;
+                    for j in 0..units {
+                        r.dh[j * full + start..][..rows]
+                            .copy_from_slice(&s.d_state[(k + j) * rows..][..rows]);
+                    }
+                    start += rows;
+                }
+                r.grad.fill(0.0);
+                r.memory
+                    .backward(&r.net.params, batch, &r.dh, &mut r.grad, Par::Seq);
+                r.net
+                    .adam
+                    .step_summed(&mut r.net.params, 1, |_| &r.grad, threads);
+            }
             stats.actor_loss = Some(-sum(shards, |s| s.actor_q_sum));
         }
 
@@ -927,7 +1084,8 @@ impl<N: Networks> Agent for ActorCritic<N> {
                 soft_update(&mut net.target, &net.params, cfg.tau, threads);
             }
             if cfg.policy_average > 0.0 {
-                for net in latent.iter_mut().chain([actor]) {
+                let memory = recurrence.iter_mut().map(|r| &mut r.net);
+                for net in latent.iter_mut().chain([actor]).chain(memory) {
                     soft_update(&mut net.average, &net.params, cfg.policy_average, threads);
                 }
             }
@@ -940,6 +1098,9 @@ impl<N: Networks> Agent for ActorCritic<N> {
             l.swap_average();
         }
         self.actor.swap_average();
+        if let Some(r) = &mut self.recurrence {
+            r.net.swap_average();
+        }
     }
 }
 
@@ -991,6 +1152,7 @@ mod tests {
             None,
             0.0,
             &mut s.actor_grad,
+            None,
         );
         (pi, s.actor_grad.clone())
     }

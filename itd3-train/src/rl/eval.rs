@@ -1,6 +1,7 @@
 //! Evaluation of a deterministic policy on a set of episodes (validation or held-out test;
 //! `crate::rl::seeds`).
 
+use std::cell::Cell;
 use std::convert::Infallible;
 
 use serde::{Deserialize, Serialize};
@@ -46,9 +47,21 @@ pub fn evaluate<E: Env>(
     set: EpisodeSet,
     on_step: impl FnMut(usize, &E, Outcome),
 ) -> EvalReport {
+    // a policy with a memory forgets the last episode before the next one's first action
+    let fresh = Cell::new(true);
     let decide = |_: &E, obs: &[f32], action: &mut [f32]| {
+        if fresh.replace(false) {
+            policy.reset();
+        }
         policy.act(obs, action);
         Ok::<(), Infallible>(())
+    };
+    let mut on_step = on_step;
+    let on_step = |k: usize, env: &E, outcome: Outcome| {
+        if outcome != Outcome::Running {
+            fresh.set(true);
+        }
+        on_step(k, env, outcome);
     };
     match try_evaluate(env, episodes, set, decide, on_step) {
         Ok(report) => report,

@@ -26,6 +26,7 @@ use crate::rl::core::{ActorCritic, Curiosity, InitialParams, Networks, Weights};
 use crate::rl::latent::{
     ActorTape, CriticTape, EncoderPredictor, EncoderTape, LatentActor, LatentCritic, PredictorTape,
 };
+use crate::rl::memory::Memory;
 use crate::rl::replay::Batch;
 use crate::rl::seeds::Stream;
 use crate::rl::td3::Td3Config;
@@ -425,6 +426,7 @@ impl Networks for LatentNets {
         pull: Option<&[f32]>,
         c: f32,
         g: &mut [f32],
+        ds: Option<&mut [f32]>,
     ) {
         let tape = &mut t.critics[0];
         self.critic
@@ -453,7 +455,7 @@ impl Networks for LatentNets {
             }
         }
         self.actor
-            .backward(w.actor, g, obs, &mut t.actor_pi, &t.da, c, Par::Seq);
+            .backward(w.actor, g, obs, &mut t.actor_pi, &t.da, c, ds, Par::Seq);
     }
 
     fn act(&self, w: &Weights<'_>, obs: &[f32], t: &mut LatentTapes, action: &mut [f32]) {
@@ -487,11 +489,14 @@ impl Itd3 {
     ) -> Self {
         let (h, d) = (cfg.td3.hidden, cfg.latent);
         let mut rng = StdRng::seed_from_u64(crate::rl::seeds::stream(seed, Stream::Init, 0));
+        // the actor's state: the observation and any memory (docs/design.md §3); the encoder
+        // reads the observation alone
+        let state = obs_dim + cfg.td3.recurrent_units;
         let nets = LatentNets {
             ep: EncoderPredictor::new(obs_dim, act_dim, h, d),
-            actor: LatentActor::new(obs_dim, act_dim, h, d),
-            critic: LatentCritic::new(obs_dim + privileged, act_dim, h, d),
-            state: obs_dim + privileged,
+            actor: LatentActor::new(state, act_dim, h, d),
+            critic: LatentCritic::new(state + privileged, act_dim, h, d),
+            state: state + privileged,
             cfg,
         };
         let mut ep = vec![0.0; nets.ep.params];
@@ -504,10 +509,17 @@ impl Itd3 {
             p
         };
         let critics = [critic(), critic()];
+        let memory = (cfg.td3.recurrent_units > 0).then(|| {
+            let units = cfg.td3.recurrent_units;
+            let cell = Memory::new(obs_dim, privileged, units, cfg.td3.batch_size);
+            let p = cell.init(&mut rng);
+            (cell, p)
+        });
         let init = InitialParams {
             latent: Some((ep, cfg.encoder_lr)),
             actor,
             critics,
+            memory,
         };
         let curiosity = Curiosity {
             beta: cfg.beta,

@@ -336,8 +336,8 @@ impl LatentActor {
     }
 
     /// Adds parameter gradients for `dout = ∂L/∂a`, plus the saturation penalty `c Σ u²` on the
-    /// pre-tanh outputs `u` (`c = 0`: none), into `g` (no gradient reaches `z`: the actor never
-    /// trains the encoder).
+    /// pre-tanh outputs `u` (`c = 0`: none), into `g`, and `∂L/∂s` into `ds` if given (no
+    /// gradient reaches `z`: the actor never trains the encoder).
     #[allow(clippy::too_many_arguments)]
     pub fn backward<T: Real>(
         &self,
@@ -347,6 +347,7 @@ impl LatentActor {
         t: &mut ActorTape<T>,
         dout: &[T],
         c: T,
+        ds: Option<&mut [T]>,
         par: Par,
     ) {
         let b = t.rows;
@@ -380,7 +381,7 @@ impl LatentActor {
             &mut t.scratch,
         );
         // differentiates A0
-        self.l0.backward(p, Some(g), s, &t.dhead, None, b, par);
+        self.l0.backward(p, Some(g), s, &t.dhead, ds, b, par);
     }
 }
 

@@ -6,6 +6,7 @@ pub mod core;
 pub mod eval;
 pub mod itd3;
 pub mod latent;
+pub mod memory;
 pub mod replay;
 pub mod seeds;
 pub mod td3;

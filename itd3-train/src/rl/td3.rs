@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::nn::{Mlp, MlpTape, OutputActivation, ParamLayout};
 use crate::rl::core::{ActorCritic, InitialParams, Networks, Weights};
+use crate::rl::memory::Memory;
 use crate::rl::replay::Batch;
 use crate::rl::seeds::Stream;
 
@@ -65,6 +66,27 @@ pub struct Td3Config {
     /// the batch's mean |Q₁(s, π(s))| so that it does not depend on the reward's scale).
     #[serde(default = "default_search_weight")]
     pub search_weight: f32,
+    /// State features of a learned memory (ours; docs/design.md §3): a GRU cell reads every
+    /// observation of the episode, and the actor and the critics read its state after the
+    /// observation; the actor's loss trains it through time ([`crate::rl::memory`]). 0, the
+    /// default: no memory, the paper's memoryless actor.
+    #[serde(default)]
+    pub recurrent_units: usize,
+    /// Steps of the episode before a block of rows that the memory's window starts with
+    /// (fewer near the episode's start): how far back training sees.
+    #[serde(default = "default_recurrent_burn_in")]
+    pub recurrent_burn_in: usize,
+    /// Consecutive rows of one episode that share a window of the memory, at most.
+    #[serde(default = "default_recurrent_block")]
+    pub recurrent_block: usize,
+}
+
+fn default_recurrent_burn_in() -> usize {
+    64
+}
+
+fn default_recurrent_block() -> usize {
+    16
 }
 
 /// Spread of the action search's candidates drawn around `π(s)`.
@@ -92,6 +114,9 @@ impl Default for Td3Config {
             policy_average: 0.0,
             action_search: 0,
             search_weight: default_search_weight(),
+            recurrent_units: 0,
+            recurrent_burn_in: default_recurrent_burn_in(),
+            recurrent_block: default_recurrent_block(),
         }
     }
 }
@@ -256,6 +281,7 @@ impl Networks for PlainNets {
         pull: Option<&[f32]>,
         c: f32,
         g: &mut [f32],
+        ds: Option<&mut [f32]>,
     ) {
         t.dsa.fill(0.0);
         let tape = &mut t.critics[0];
@@ -276,16 +302,8 @@ impl Networks for PlainNets {
             }
         }
         let da = &*da;
-        self.actor.backward_with_penalty(
-            w.actor,
-            Some(g),
-            obs,
-            &mut t.actor,
-            da,
-            c,
-            None,
-            Par::Seq,
-        );
+        self.actor
+            .backward_with_penalty(w.actor, Some(g), obs, &mut t.actor, da, c, ds, Par::Seq);
     }
 
     fn act(&self, w: &Weights<'_>, obs: &[f32], t: &mut PlainTapes, action: &mut [f32]) {
@@ -316,16 +334,18 @@ impl Td3 {
     ) -> Self {
         let mut rng = StdRng::seed_from_u64(crate::rl::seeds::stream(seed, Stream::Init, 0));
         let h = cfg.hidden;
+        // the actor's state: the observation and any memory (docs/design.md §3)
+        let state = obs_dim + cfg.recurrent_units;
         let mut actor_layout = ParamLayout::new();
         let actor = Mlp::new(
             &mut actor_layout,
-            &[obs_dim, h, h, act_dim],
+            &[state, h, h, act_dim],
             OutputActivation::Tanh,
         );
         let mut critic_layout = ParamLayout::new();
         let critic = Mlp::new(
             &mut critic_layout,
-            &[obs_dim + privileged + act_dim, h, h, 1],
+            &[state + privileged + act_dim, h, h, 1],
             OutputActivation::Identity,
         );
         let mut init = |net: &Mlp, n: usize| {
@@ -334,6 +354,7 @@ impl Td3 {
             p
         };
         let init = InitialParams {
+            memory: None,
             latent: None,
             actor: init(&actor, actor_layout.len()),
             critics: [
@@ -344,9 +365,21 @@ impl Td3 {
         let nets = PlainNets {
             actor,
             critic,
-            state: obs_dim + privileged,
+            state: state + privileged,
         };
-        ActorCritic::from_parts(nets, init, cfg, None, seed, threads)
+        let memory = (cfg.recurrent_units > 0).then(|| {
+            let cell = Memory::new(obs_dim, privileged, cfg.recurrent_units, cfg.batch_size);
+            let p = cell.init(&mut rng);
+            (cell, p)
+        });
+        ActorCritic::from_parts(
+            nets,
+            InitialParams { memory, ..init },
+            cfg,
+            None,
+            seed,
+            threads,
+        )
     }
 
     /// The configuration.

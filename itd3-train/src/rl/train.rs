@@ -197,6 +197,9 @@ pub struct LoopState {
     /// Its steps not yet stored as n-step transitions (fewer than `n_step`).
     #[serde(default)]
     pub pending: Vec<PendingStep>,
+    /// Steps taken in the training episode in progress.
+    #[serde(default)]
+    pub episode_steps: u32,
 }
 
 /// A step of the episode in progress whose n-step transition is not complete yet.
@@ -208,6 +211,9 @@ pub struct PendingStep {
     pub act: Vec<f32>,
     /// The reward it earned.
     pub rew: f32,
+    /// Its step in the episode (0 for the first).
+    #[serde(default)]
+    pub step: u32,
 }
 
 /// A run's experience as a checkpoint keeps it (docs/design.md §6).
@@ -389,6 +395,8 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
             wall_seconds_before: state.metrics.last().map_or(0.0, |r| r.wall_seconds),
             episode_in_progress: Vec::new(),
             pending: Vec::new(),
+            // what the replay counted (checkpoints written before the count hold 0)
+            episode_steps: t.state.episode_steps,
             ..state
         };
         Ok(t)
@@ -465,6 +473,7 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
                 step_obs,
                 terminal: terminated,
                 horizon: horizon as u32,
+                step: first.step,
             });
             self.pending.pop_front();
         }
@@ -509,17 +518,26 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
             }
         }
 
-        // 2-3. Step, store, and start the next episode when this one ends.
-        self.act_in_world();
+        // 2-3. Step, store, and start the next episode when this one ends (a policy with a
+        // memory forgets the last one).
+        if self.act_in_world() {
+            self.agent.reset();
+        }
 
         // 4. Learn from a uniformly sampled batch once warm-up is over.
         if step >= cfg.warmup_steps && self.replay.len() >= self.batch.rows {
             let mut sampler =
                 StdRng::seed_from_u64(seeds::stream(cfg.seed, Stream::Replay, step as u64));
-            self.replay.sample(&mut sampler, &mut self.batch);
+            match self.agent.sequence_spec(cfg.n_step) {
+                Some(spec) => self
+                    .replay
+                    .sample_sequences(&mut sampler, &mut self.batch, spec),
+                None => self.replay.sample(&mut sampler, &mut self.batch),
+            }
             if let Some(mirror) = &self.mirror {
                 let rows = self.batch.rows;
                 self.batch.mirror_rows(rows / 2..rows, mirror);
+                self.batch.sequences.mirror_windows_from(rows / 2, mirror);
             }
             let stats = self.agent.update(&self.batch);
             self.state.window.add(&stats);
@@ -537,14 +555,17 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
     }
 
     /// Takes `self.action` in the world and stores the step; only goal and collision are
-    /// terminal, a timeout is not. On episode end, starts the next training episode.
-    fn act_in_world(&mut self) {
+    /// terminal, a timeout is not. On episode end, starts the next training episode and
+    /// returns true.
+    fn act_in_world(&mut self) -> bool {
         let out = self.env.step(&self.action, &mut self.next_obs);
         self.pending.push_back(PendingStep {
             obs: self.obs.clone(),
             act: self.action.clone(),
             rew: out.reward,
+            step: self.state.episode_steps,
         });
+        self.state.episode_steps += 1;
         self.store_complete(out.terminated, out.done());
         std::mem::swap(&mut self.obs, &mut self.next_obs);
         if out.done() {
@@ -553,7 +574,9 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
             self.state.episode += 1;
             let seed = seeds::train_episode(self.cfg.seed, self.state.episode);
             self.env.reset(seed, &mut self.obs);
+            self.state.episode_steps = 0;
         }
+        out.done()
     }
 
     /// Evaluates the current policy on the run's validation episodes and builds the metrics row
@@ -571,8 +594,13 @@ impl<A: Agent, E: Env + Clone> Trainer<A, E> {
     /// the first `episodes` of `set`.
     pub fn evaluate(&mut self, episodes: usize, set: EpisodeSet) -> EvalReport {
         let env = &mut self.eval_env;
-        self.agent
-            .with_deployed(|agent| evaluate(agent, env, episodes, set, |_, _, _| {}))
+        // the training episode in progress keeps its memory through the evaluation
+        let kept = self.agent.memory_state();
+        let report = self
+            .agent
+            .with_deployed(|agent| evaluate(agent, env, episodes, set, |_, _, _| {}));
+        self.agent.set_memory_state(&kept);
+        report
     }
 }
 

@@ -32,7 +32,7 @@ use crate::rl::agent::{Agent, Policy, UpdateStats};
 use crate::rl::core::AgentState;
 use crate::rl::eval::{evaluate, EvalReport};
 use crate::rl::itd3::{Itd3, Itd3Config};
-use crate::rl::replay::{Batch, ReplayBuffer};
+use crate::rl::replay::{Batch, ReplayBuffer, SequenceSpec};
 use crate::rl::seeds::{EpisodeSet, FINAL_VALIDATION_START};
 use crate::rl::td3::Td3;
 use crate::rl::train::{Experience, LoopState, MetricsRow, TrainConfig};
@@ -587,6 +587,13 @@ impl Policy for AnyAgent {
             AnyAgent::Itd3(a) => a.act(obs, action),
         }
     }
+
+    fn reset(&mut self) {
+        match self {
+            AnyAgent::Td3(a) => a.reset(),
+            AnyAgent::Itd3(a) => a.reset(),
+        }
+    }
 }
 
 impl Agent for AnyAgent {
@@ -615,6 +622,27 @@ impl Agent for AnyAgent {
         match self {
             AnyAgent::Td3(a) => a.swap_deployed(),
             AnyAgent::Itd3(a) => a.swap_deployed(),
+        }
+    }
+
+    fn sequence_spec(&self, n_step: usize) -> Option<SequenceSpec> {
+        match self {
+            AnyAgent::Td3(a) => a.sequence_spec(n_step),
+            AnyAgent::Itd3(a) => a.sequence_spec(n_step),
+        }
+    }
+
+    fn memory_state(&self) -> Vec<f32> {
+        match self {
+            AnyAgent::Td3(a) => a.memory_state(),
+            AnyAgent::Itd3(a) => a.memory_state(),
+        }
+    }
+
+    fn set_memory_state(&mut self, state: &[f32]) {
+        match self {
+            AnyAgent::Td3(a) => a.set_memory_state(state),
+            AnyAgent::Itd3(a) => a.set_memory_state(state),
         }
     }
 }

@@ -253,10 +253,36 @@ fn actor_gradient_flows_through_the_critic_and_the_predictor() {
         *d += v;
     }
     let mut g = vec![0.0; pa.len()];
-    actor.backward(&pa, &mut g, &f.s, &mut at, &da, c, Par::Seq);
+    actor.backward(&pa, &mut g, &f.s, &mut at, &da, c, None, Par::Seq);
     assert_gradients_close(
         "actor through critic and predictor",
         &g,
         &numeric_gradient(&pa, loss),
     );
+}
+
+/// The gradient in the actor's input state, which a learned memory trains through.
+#[test]
+fn actor_input_gradient_matches_differences() {
+    let f = fixture();
+    let mut rng = StdRng::seed_from_u64(29);
+    let actor = LatentActor::new(N, M, H, D);
+    let mut pa = vec![0.0; actor.params];
+    actor.init(&mut pa, &mut rng);
+    let mut et = EncoderTape::new(&f.ep.encoder, B);
+    f.ep.encoder.forward(&f.p, &f.s, &mut et, Par::Seq);
+    let zs = et.z.clone();
+    let w = random_vec(&mut rng, B * M);
+    let c = 0.05;
+    let loss = |s: &[f64]| {
+        let mut at = ActorTape::new(&actor, B);
+        actor.forward(&pa, s, &zs, &mut at, Par::Seq);
+        let penalty: f64 = at.out.iter().map(|a| a.atanh().powi(2)).sum();
+        at.out.iter().zip(&w).map(|(a, w)| a * w).sum::<f64>() + c * penalty
+    };
+    let mut at = ActorTape::new(&actor, B);
+    actor.forward(&pa, &f.s, &zs, &mut at, Par::Seq);
+    let (mut g, mut ds) = (vec![0.0; pa.len()], vec![0.0; f.s.len()]);
+    actor.backward(&pa, &mut g, &f.s, &mut at, &w, c, Some(&mut ds), Par::Seq);
+    assert_gradients_close("actor input", &ds, &numeric_gradient(&f.s, loss));
 }
