@@ -72,8 +72,9 @@ impl LayerShape {
     }
 }
 
-/// The largest number of dense layers an inference model has (ITD3: 3 encoder + 4 actor).
-pub const MAX_LAYERS: usize = 7;
+/// The largest number of dense layers an inference model has (ITD3: 3 encoder + 4 actor, and
+/// the two of a learned memory).
+pub const MAX_LAYERS: usize = 9;
 
 /// Widths of a model: observation, action, hidden and latent dimensions.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -88,6 +89,10 @@ pub struct ModelSpec {
     pub hidden: usize,
     /// Latent width `d` (ITD3 only; ignored by TD3).
     pub latent: usize,
+    /// State features `H` of a learned memory: a GRU cell over the observations, whose state
+    /// the actor reads after the observation (docs/design.md §3); 0: none. Files whose
+    /// model has one are format 4 ([`crate::weights::FORMAT_VERSION`]).
+    pub recurrent: usize,
 }
 
 /// Upper bound on any width a weight file may declare (keeps size arithmetic far from overflow).
@@ -103,6 +108,7 @@ const ITD3_LAYER_NAMES: [&str; 7] = [
     "actor.l3",
 ];
 const TD3_LAYER_NAMES: [&str; 3] = ["actor.l1", "actor.l2", "actor.l3"];
+const MEMORY_LAYER_NAMES: [&str; 2] = ["memory.input", "memory.recurrent"];
 
 impl ModelSpec {
     /// A model of the given family and preset for an `obs_dim`-wide observation and 2 actions.
@@ -113,6 +119,7 @@ impl ModelSpec {
             act_dim: 2,
             hidden: preset.hidden(),
             latent: preset.latent(),
+            recurrent: 0,
         }
     }
 
@@ -125,27 +132,44 @@ impl ModelSpec {
             && self.hidden <= MAX_WIDTH
             && self.latent >= 1
             && self.latent <= MAX_WIDTH
+            && self.recurrent <= MAX_WIDTH
     }
 
-    /// Number of dense layers in the inference model (encoder + actor).
+    /// Number of dense layers in the inference model (encoder + actor, then a learned
+    /// memory's input and recurrent layers).
     pub const fn layer_count(&self) -> usize {
+        let memory = if self.recurrent > 0 { 2 } else { 0 };
+        self.feedforward_layers() + memory
+    }
+
+    /// The encoder's and actor's layers: those before a memory's.
+    const fn feedforward_layers(&self) -> usize {
         match self.arch {
             Arch::Td3 => 3,
             Arch::Itd3 => 7,
         }
     }
 
+    /// Width of the actor's input state: the observation and the memory's state.
+    pub const fn actor_inputs(&self) -> usize {
+        self.obs_dim + self.recurrent
+    }
+
     /// Shape of inference layer `i` (in [`Self::layer_name`] order); `(0, 0)` past the end.
     pub const fn layer(&self, i: usize) -> LayerShape {
         let (n, m, h, d) = (self.obs_dim, self.act_dim, self.hidden, self.latent);
+        let (s, r) = (self.actor_inputs(), self.recurrent);
+        let first_memory = self.feedforward_layers();
         let (out, inp) = match (self.arch, i) {
-            (Arch::Td3, 0) => (h, n),
+            _ if r > 0 && i == first_memory => (3 * r, n), // memory.input: gates z, r, n
+            _ if r > 0 && i == first_memory + 1 => (3 * r, r), // memory.recurrent
+            (Arch::Td3, 0) => (h, s),
             (Arch::Td3, 1) => (h, h),
             (Arch::Td3, 2) => (m, h),
             (Arch::Itd3, 0) => (h, n),     // encoder.l1
             (Arch::Itd3, 1) => (h, h),     // encoder.l2 (W2, shared with the predictor)
             (Arch::Itd3, 2) => (d, h),     // encoder.l3
-            (Arch::Itd3, 3) => (h, n),     // actor.l0, then AvgL1Norm
+            (Arch::Itd3, 3) => (h, s),     // actor.l0 on [s, memory], then AvgL1Norm
             (Arch::Itd3, 4) => (h, h + d), // actor.l1 on [AvgL1Norm(l0(s)), z_s]
             (Arch::Itd3, 5) => (h, h),     // actor.l2
             (Arch::Itd3, 6) => (m, h),     // actor.l3, then tanh
@@ -154,8 +178,13 @@ impl ModelSpec {
         LayerShape { out, inp }
     }
 
-    /// Name of inference layer `i` (`encoder.l1`, …, `actor.l3`); `""` past the end.
+    /// Name of inference layer `i` (`encoder.l1`, …, `actor.l3`, `memory.input`,
+    /// `memory.recurrent`); `""` past the end.
     pub const fn layer_name(&self, i: usize) -> &'static str {
+        let first_memory = self.feedforward_layers();
+        if self.recurrent > 0 && i >= first_memory && i < first_memory + 2 {
+            return MEMORY_LAYER_NAMES[i - first_memory];
+        }
         match self.arch {
             Arch::Td3 if i < TD3_LAYER_NAMES.len() => TD3_LAYER_NAMES[i],
             Arch::Itd3 if i < ITD3_LAYER_NAMES.len() => ITD3_LAYER_NAMES[i],
@@ -205,18 +234,30 @@ impl ModelSpec {
     /// f32 activations one inference needs besides the observation.
     ///
     /// ITD3: `z` (d), the actor's concatenation (h + d), two ping-pong hidden buffers (2h) and
-    /// the action (m). TD3: two hidden buffers and the action.
+    /// the action (m). TD3: two hidden buffers and the action. A memory adds its state after
+    /// the observation (H) and both products of its gates (2 · 3H).
     pub const fn activation_floats(&self) -> usize {
-        let (m, h, d) = (self.act_dim, self.hidden, self.latent);
-        match self.arch {
-            Arch::Td3 => 2 * h + m,
-            Arch::Itd3 => d + (h + d) + 2 * h + m,
-        }
+        let (m, h, d, r) = (self.act_dim, self.hidden, self.latent, self.recurrent);
+        let memory = r + 6 * r;
+        memory
+            + match self.arch {
+                Arch::Td3 => 2 * h + m,
+                Arch::Itd3 => d + (h + d) + 2 * h + m,
+            }
     }
 
     /// Bytes of [`Self::activation_floats`].
     pub const fn activation_bytes(&self) -> usize {
         4 * self.activation_floats()
+    }
+
+    /// Parameters of a learned memory's cell alone (0 without one).
+    pub const fn memory_params(&self) -> usize {
+        if self.recurrent == 0 {
+            return 0;
+        }
+        let first = self.feedforward_layers();
+        self.layer(first).params() + self.layer(first + 1).params()
     }
 
     /// Parameters of the encoder alone (0 for TD3).
@@ -229,7 +270,7 @@ impl ModelSpec {
 
     /// Parameters of the actor alone.
     pub const fn actor_params(&self) -> usize {
-        self.inference_params() - self.encoder_params()
+        self.inference_params() - self.encoder_params() - self.memory_params()
     }
 
     /// Parameters the predictor owns (W4, W5 and biases; W2 is the encoder's).
@@ -243,7 +284,7 @@ impl ModelSpec {
 
     /// Parameters of one critic.
     pub const fn critic_params(&self) -> usize {
-        let (n, m, h, d) = (self.obs_dim, self.act_dim, self.hidden, self.latent);
+        let (n, m, h, d) = (self.actor_inputs(), self.act_dim, self.hidden, self.latent);
         let first = h * (n + m) + h;
         let last = h + 1;
         match self.arch {
@@ -252,13 +293,14 @@ impl ModelSpec {
         }
     }
 
-    /// Trainable parameters of the whole learner (encoder, predictor, actor, two critics),
-    /// target copies excluded.
+    /// Trainable parameters of the whole learner (encoder, predictor, actor, two critics,
+    /// memory), target copies excluded.
     pub const fn training_params(&self) -> usize {
         self.encoder_params()
             + self.predictor_params()
             + self.actor_params()
             + 2 * self.critic_params()
+            + self.memory_params()
     }
 }
 
@@ -318,6 +360,53 @@ mod tests {
         const BUF: [f32; S.activation_floats()] = [0.0; S.activation_floats()];
         // z, [h, z], two hidden buffers, the action
         assert_eq!(BUF.len(), 64 + 192 + 2 * 128 + 2);
+    }
+
+    #[test]
+    fn a_memory_adds_its_two_layers_and_widens_the_actor_by_hand() {
+        let plain = ModelSpec::new(Arch::Itd3, Preset::Compact, N);
+        let s = ModelSpec {
+            recurrent: 32,
+            ..plain
+        };
+        assert_eq!(s.layer_count(), 9);
+        assert_eq!(
+            (s.layer_name(7), s.layer_name(8)),
+            ("memory.input", "memory.recurrent")
+        );
+        assert_eq!(s.layer(7), LayerShape { out: 96, inp: N });
+        assert_eq!(s.layer(8), LayerShape { out: 96, inp: 32 });
+        assert_eq!(
+            s.layer(3),
+            LayerShape {
+                out: 128,
+                inp: N + 32
+            }
+        );
+        assert_eq!(
+            s.layer(0),
+            plain.layer(0),
+            "the encoder reads the observation alone"
+        );
+        assert_eq!(s.memory_params(), (96 * N + 96) + (96 * 32 + 96));
+        assert_eq!(s.actor_params(), plain.actor_params() + 128 * 32);
+        assert_eq!(
+            s.activation_floats(),
+            plain.activation_floats() + 32 + 6 * 32
+        );
+        let td3 = ModelSpec {
+            recurrent: 8,
+            ..ModelSpec::new(Arch::Td3, Preset::Compact, N)
+        };
+        assert_eq!(
+            td3.layer(0),
+            LayerShape {
+                out: 128,
+                inp: N + 8
+            }
+        );
+        assert_eq!((td3.layer_name(3), td3.layer(4).inp), ("memory.input", 8));
+        assert_eq!(td3.layer_name(5), "");
     }
 
     #[test]

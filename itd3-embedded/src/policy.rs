@@ -48,6 +48,11 @@ impl<'a, const N: usize> Policy<'a, N> {
 
     fn from_file(file: WeightFile<'a>) -> Result<Self, Error> {
         let model = file.header.model;
+        if model.recurrent > 0 {
+            return Err(Error::LearnedMemory {
+                units: model.recurrent,
+            });
+        }
         let needed = scratch_floats(&model);
         if needed > N {
             return Err(Error::ScratchTooSmall {

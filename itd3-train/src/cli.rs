@@ -312,6 +312,19 @@ struct TrainArgs {
     /// weight file carries it, and a robot's controller computes it as the trainer does.
     #[arg(long)]
     memory: bool,
+    /// State features of a learned memory (ours; docs/design.md §3): a GRU cell reads every
+    /// observation of the episode, and the actor and critics read its state beside the
+    /// observation; the actor's loss trains it through time on windows of the episode. 0:
+    /// none, the paper's memoryless actor.
+    #[arg(long, default_value_t = 0)]
+    recurrent_units: usize,
+    /// Steps of the episode before a block of sampled rows that the memory's window starts
+    /// with (how far back training sees).
+    #[arg(long, default_value_t = 64)]
+    recurrent_burn_in: usize,
+    /// Consecutive rows of one episode that share a window of the memory, at most.
+    #[arg(long, default_value_t = 16)]
+    recurrent_block: usize,
     /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
     /// an existing run directory is never overwritten.
     #[arg(long)]
@@ -554,6 +567,16 @@ struct CompareArgs {
     /// Train every run with the observation's traces (as `train --memory`).
     #[arg(long)]
     memory: bool,
+    /// A learned memory of this many state features in every run (as `train
+    /// --recurrent-units`).
+    #[arg(long, default_value_t = 0)]
+    recurrent_units: usize,
+    /// The memory's burn-in in every run (as `train --recurrent-burn-in`).
+    #[arg(long, default_value_t = 64)]
+    recurrent_burn_in: usize,
+    /// The memory's block in every run (as `train --recurrent-block`).
+    #[arg(long, default_value_t = 16)]
+    recurrent_block: usize,
     /// Name of the README section to write (default: WORLD-PRESET, with `-share<S>` for a
     /// non-default training mix).
     #[arg(long, requires = "readme")]
@@ -754,6 +777,9 @@ fn run_config(args: &TrainArgs) -> Result<RunConfig, RunError> {
     cfg.agent.td3.policy_average = args.policy_average;
     cfg.agent.td3.action_search = args.action_search;
     cfg.agent.td3.privileged_critic = args.privileged_critic;
+    cfg.agent.td3.recurrent_units = args.recurrent_units;
+    cfg.agent.td3.recurrent_burn_in = args.recurrent_burn_in;
+    cfg.agent.td3.recurrent_block = args.recurrent_block;
     cfg.train.n_step = args.n_step;
     cfg.train.mirror = args.mirror;
     cfg.agent.latent_variance_weight = args
@@ -1614,6 +1640,9 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
         finalists: args.finalists,
         training_episode_steps: args.training_episode_steps,
         memory: args.memory,
+        recurrent_units: args.recurrent_units,
+        recurrent_burn_in: args.recurrent_burn_in,
+        recurrent_block: args.recurrent_block,
         out: Some(out.clone()),
         quiet: true,
         ..TrainArgs::default()
@@ -1682,8 +1711,8 @@ fn compare_run(args: &CompareArgs, algo: Algo, seed: u64) -> Result<RunSummary, 
 /// The README section of a comparison: `WORLD-PRESET`, with `-share<S>` when the training mix
 /// is not the default, `-deadends` / `-nodeadends` when its dead-end offices are not,
 /// `-<metric>` when the progress metric is not, `-clip<N>` when the value clipping's period is
-/// not, `-noise<σ>` when the exploration noise is not and `-privileged` with a privileged
-/// critic.
+/// not, `-noise<σ>` when the exploration noise is not, `-privileged` with a privileged
+/// critic and `-gru<H>` with a learned memory of `H` features.
 fn section_label(world: &str, preset: &str, args: &CompareArgs) -> String {
     let mut label = format!("{world}-{preset}");
     if let Some(h) = args.hidden {
@@ -1713,6 +1742,9 @@ fn section_label(world: &str, preset: &str, args: &CompareArgs) -> String {
     }
     if args.privileged_critic {
         label += "-privileged";
+    }
+    if args.recurrent_units > 0 {
+        label += &format!("-gru{}", args.recurrent_units);
     }
     label
 }
@@ -2310,6 +2342,10 @@ mod tests {
         assert_eq!((c.hidden, c.latent), (t.hidden, t.latent));
         assert_eq!(c.training_episode_steps, t.training_episode_steps);
         assert_eq!(c.memory, t.memory);
+        assert_eq!(
+            (c.recurrent_units, c.recurrent_burn_in, c.recurrent_block),
+            (t.recurrent_units, t.recurrent_burn_in, t.recurrent_block)
+        );
         let memory = |args: &[&str]| train_config(args).world.sensor.memory;
         assert_eq!(memory(&["itd3-train", "train"]), None);
         assert_eq!(

@@ -5,8 +5,9 @@ use alloc::string::String;
 use alloc::vec::Vec;
 
 use super::{
-    crc32, Bytes, DType, Encoding, Header, MemorylessHeader, Tensor, WeightError, WeightFile,
-    FORMAT_VERSION, FRAME_LEN, MAGIC, MEMORYLESS_FORMAT_VERSION,
+    crc32, Bytes, DType, Encoding, Header, MemorylessHeader, ObservationMemoryHeader, Tensor,
+    WeightError, WeightFile, FORMAT_VERSION, FRAME_LEN, MAGIC, MEMORYLESS_FORMAT_VERSION,
+    OBSERVATION_MEMORY_FORMAT_VERSION,
 };
 use crate::math::quantize_row;
 use crate::obs::ObsSpec;
@@ -23,14 +24,22 @@ pub struct LayerParams<'a> {
 
 /// Frames already-built tensors into a file without checking them (for tests and tools that
 /// need to craft files; [`encode`] is the checked path). Each tensor's `pad` is replaced by
-/// the 0–3 zero bytes that put its values on a 4-byte boundary of the file. A header whose
-/// observation has no memory is written in [`MEMORYLESS_FORMAT_VERSION`], any other in
-/// [`FORMAT_VERSION`].
+/// the 0–3 zero bytes that put its values on a 4-byte boundary of the file. A header with no
+/// memory of either kind is written in [`MEMORYLESS_FORMAT_VERSION`], one whose observation
+/// alone has a memory in [`OBSERVATION_MEMORY_FORMAT_VERSION`], one whose model has a learned
+/// memory in [`FORMAT_VERSION`]: each file in the oldest version that holds it.
 pub fn encode_raw(header: &Header, tensors: &[Tensor<'_>]) -> Vec<u8> {
     const ZEROS: [u8; 3] = [0; 3];
-    let (version, header_bytes) = match MemorylessHeader::of(header) {
-        Some(old) => (MEMORYLESS_FORMAT_VERSION, postcard::to_allocvec(&old)),
-        None => (FORMAT_VERSION, postcard::to_allocvec(header)),
+    let (version, header_bytes) = match (
+        MemorylessHeader::of(header),
+        ObservationMemoryHeader::of(header),
+    ) {
+        (Some(old), _) => (MEMORYLESS_FORMAT_VERSION, postcard::to_allocvec(&old)),
+        (None, Some(old)) => (
+            OBSERVATION_MEMORY_FORMAT_VERSION,
+            postcard::to_allocvec(&old),
+        ),
+        (None, None) => (FORMAT_VERSION, postcard::to_allocvec(header)),
     };
     let header_bytes = header_bytes.unwrap_or_default();
     // bytes of the file before the first tensor: frame, header, the tensor count's varint
@@ -248,7 +257,7 @@ struct TensorV1<'a> {
 pub fn upgrade(bytes: &[u8]) -> Result<Vec<u8>, WeightError> {
     let (version, payload) = super::unframe(bytes)?;
     match version {
-        FORMAT_VERSION | MEMORYLESS_FORMAT_VERSION => {
+        FORMAT_VERSION | OBSERVATION_MEMORY_FORMAT_VERSION | MEMORYLESS_FORMAT_VERSION => {
             WeightFile::decode(bytes)?;
             Ok(bytes.to_vec())
         }

@@ -114,7 +114,7 @@ impl core::fmt::Display for WeightError {
             WeightError::BadMagic => write!(f, "not an itd3 weight file (bad magic bytes)"),
             WeightError::UnsupportedVersion { found } => write!(
                 f,
-                "weight file format version {found} is not supported (this build reads versions {} and {}; `itd3-train upgrade FILE` rewrites an older file)",
+                "weight file format version {found} is not supported (this build reads versions {} to {}; `itd3-train upgrade FILE` rewrites an older file)",
                 super::MEMORYLESS_FORMAT_VERSION,
                 super::FORMAT_VERSION
             ),

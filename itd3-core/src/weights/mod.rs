@@ -3,8 +3,9 @@
 //! ```text
 //! offset  size  field
 //! 0       4     magic  b"ITD3"
-//! 4       2     format version, u16 little-endian (FORMAT_VERSION, or
-//!               MEMORYLESS_FORMAT_VERSION for an observation without memory)
+//! 4       2     format version, u16 little-endian: FORMAT_VERSION (4) for a model with a
+//!               learned memory, OBSERVATION_MEMORY_FORMAT_VERSION (3) for an observation
+//!               with a memory, MEMORYLESS_FORMAT_VERSION (2) for neither
 //! 6       4     payload length, u32 little-endian
 //! 10      4     CRC-32 (IEEE) of the payload, u32 little-endian
 //! 14      …     payload: postcard of (Header, [Tensor])
@@ -44,12 +45,16 @@ use crate::spec::{LayerShape, ModelSpec, MAX_LAYERS};
 
 /// The four bytes every weight file starts with.
 pub const MAGIC: [u8; 4] = *b"ITD3";
-/// The newest format version, which this build writes for an observation with memory
-/// (`itd3_core::obs::Memory`): its header's observation spec ends with the memory.
-pub const FORMAT_VERSION: u16 = 3;
-/// The format version of files whose observation has no memory: this build reads it and
+/// The newest format version, which this build writes for a model with a learned memory
+/// (`ModelSpec::recurrent`): its header's model spec ends with the memory's width, and its
+/// tensors end with the memory's layers.
+pub const FORMAT_VERSION: u16 = 4;
+/// The format version of files whose model has no learned memory and whose observation has
+/// one (`itd3_core::obs::Memory`): its header's observation spec ends with the memory.
+pub const OBSERVATION_MEMORY_FORMAT_VERSION: u16 = 3;
+/// The format version of files with no memory of either kind: this build reads it and
 /// writes it for such files, byte for byte what the second format wrote, so that runtimes
-/// built before the memory still read them.
+/// built before either memory still read them (and so each older version for its files).
 pub const MEMORYLESS_FORMAT_VERSION: u16 = 2;
 /// Bytes before the payload: magic, version, length, CRC.
 pub const FRAME_LEN: usize = 14;
@@ -98,9 +103,74 @@ pub struct Header {
 /// The header of format versions 1 and 2: the observation spec before it had a memory.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub(crate) struct MemorylessHeader {
-    model: ModelSpec,
+    model: FeedforwardModelSpec,
     obs: MemorylessObsSpec,
     encoding: Encoding,
+}
+
+/// The header of format version 3: the model spec before it had a learned memory.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub(crate) struct ObservationMemoryHeader {
+    model: FeedforwardModelSpec,
+    obs: ObsSpec,
+    encoding: Encoding,
+}
+
+/// [`ModelSpec`] without its learned memory, field for field in the same order.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+struct FeedforwardModelSpec {
+    arch: crate::spec::Arch,
+    obs_dim: usize,
+    act_dim: usize,
+    hidden: usize,
+    latent: usize,
+}
+
+impl FeedforwardModelSpec {
+    /// `model` without its memory, if it has none.
+    #[cfg(any(feature = "alloc", test))]
+    fn of(model: &ModelSpec) -> Option<Self> {
+        (model.recurrent == 0).then_some(Self {
+            arch: model.arch,
+            obs_dim: model.obs_dim,
+            act_dim: model.act_dim,
+            hidden: model.hidden,
+            latent: model.latent,
+        })
+    }
+
+    /// The model spec it stands for.
+    fn spec(&self) -> ModelSpec {
+        ModelSpec {
+            arch: self.arch,
+            obs_dim: self.obs_dim,
+            act_dim: self.act_dim,
+            hidden: self.hidden,
+            latent: self.latent,
+            recurrent: 0,
+        }
+    }
+}
+
+impl ObservationMemoryHeader {
+    /// The header in the layout of version 3, if its model has no learned memory.
+    #[cfg(any(feature = "alloc", test))]
+    pub(crate) fn of(header: &Header) -> Option<Self> {
+        Some(Self {
+            model: FeedforwardModelSpec::of(&header.model)?,
+            obs: header.obs,
+            encoding: header.encoding,
+        })
+    }
+
+    /// The header it stands for.
+    pub(crate) fn header(&self) -> Header {
+        Header {
+            model: self.model.spec(),
+            obs: self.obs,
+            encoding: self.encoding,
+        }
+    }
 }
 
 /// [`ObsSpec`] without its memory, field for field in the same order.
@@ -113,12 +183,14 @@ struct MemorylessObsSpec {
 }
 
 impl MemorylessHeader {
-    /// The header in the memoryless layout, if its observation has no memory.
+    /// The header in the memoryless layout, if neither its observation nor its model has a
+    /// memory.
     #[cfg(any(feature = "alloc", test))]
     pub(crate) fn of(header: &Header) -> Option<Self> {
         let o = header.obs;
+        let model = FeedforwardModelSpec::of(&header.model)?;
         (o.memory == crate::obs::Memory::None).then_some(Self {
-            model: header.model,
+            model,
             obs: MemorylessObsSpec {
                 beams: o.beams,
                 max_range: o.max_range,
@@ -133,7 +205,7 @@ impl MemorylessHeader {
     pub(crate) fn header(&self) -> Header {
         let o = self.obs;
         Header {
-            model: self.model,
+            model: self.model.spec(),
             obs: ObsSpec {
                 beams: o.beams,
                 max_range: o.max_range,
@@ -273,6 +345,10 @@ impl<'a> WeightFile<'a> {
         let (version, payload) = unframe(bytes)?;
         let (header, rest) = match version {
             FORMAT_VERSION => postcard::take_from_bytes::<Header>(payload),
+            OBSERVATION_MEMORY_FORMAT_VERSION => {
+                postcard::take_from_bytes::<ObservationMemoryHeader>(payload)
+                    .map(|(h, rest)| (h.header(), rest))
+            }
             MEMORYLESS_FORMAT_VERSION => postcard::take_from_bytes::<MemorylessHeader>(payload)
                 .map(|(h, rest)| (h.header(), rest)),
             found => return Err(WeightError::UnsupportedVersion { found }),

@@ -74,7 +74,7 @@ fn crafted<'x>(edit: impl FnOnce(&mut Header, &mut Vec<Tensor<'x>>)) -> Result<(
 }
 
 #[test]
-fn a_memory_is_written_in_the_newest_format_and_none_in_the_old_one() {
+fn each_memory_is_written_in_the_oldest_format_that_holds_it() {
     let (model, obs) = small_model(Arch::Itd3);
     let p = params(&model);
     let layers: Vec<LayerParams<'_>> = p
@@ -101,7 +101,7 @@ fn a_memory_is_written_in_the_newest_format_and_none_in_the_old_one() {
         .collect();
     for encoding in [Encoding::F32, Encoding::Int8] {
         let with = encode(&model, &obs, encoding, &layers).unwrap();
-        assert_eq!(with[4..6], FORMAT_VERSION.to_le_bytes());
+        assert_eq!(with[4..6], OBSERVATION_MEMORY_FORMAT_VERSION.to_le_bytes());
         let wf = WeightFile::decode(&with).unwrap();
         assert_eq!(wf.header.obs, obs);
         assert_eq!(wf.header.model.obs_dim, 3 + 5 + 3);
@@ -111,6 +111,34 @@ fn a_memory_is_written_in_the_newest_format_and_none_in_the_old_one() {
             WeightFile::decode(&reframe_as(MEMORYLESS_FORMAT_VERSION, &with[FRAME_LEN..])).is_err()
         );
     }
+
+    // a learned memory: format 4, its two layers after the actor's
+    let model = ModelSpec {
+        recurrent: 6,
+        ..model
+    };
+    let p = params(&model);
+    let layers: Vec<LayerParams<'_>> = p
+        .iter()
+        .map(|(w, b)| LayerParams { weight: w, bias: b })
+        .collect();
+    for encoding in [Encoding::F32, Encoding::Int8] {
+        let with = encode(&model, &obs, encoding, &layers).unwrap();
+        assert_eq!(with[4..6], FORMAT_VERSION.to_le_bytes());
+        let wf = WeightFile::decode(&with).unwrap();
+        assert_eq!(wf.header.model, model);
+        assert_eq!(wf.layer(8).unwrap().shape, model.layer(8));
+        assert_eq!(upgrade(&with).unwrap(), with);
+        for old in [MEMORYLESS_FORMAT_VERSION, OBSERVATION_MEMORY_FORMAT_VERSION] {
+            assert!(WeightFile::decode(&reframe_as(old, &with[FRAME_LEN..])).is_err());
+        }
+    }
+    // the layers must match the memory's width
+    let short = ModelSpec {
+        recurrent: 5,
+        ..model
+    };
+    assert!(encode(&short, &obs, Encoding::F32, &layers).is_err());
 }
 
 #[test]

@@ -5,6 +5,7 @@ use itd3_core::{Arch, Encoding, ModelSpec, ObsSpec, WeightError, WeightFile};
 
 use crate::nn::Linear;
 use crate::rl::agent::Policy;
+use crate::rl::core::Recurrence;
 use crate::rl::itd3::{Itd3, Itd3Config};
 use crate::rl::td3::{Td3, Td3Config};
 
@@ -19,40 +20,57 @@ pub trait Exportable {
 impl Exportable for Td3 {
     fn model_spec(&self) -> ModelSpec {
         let a = self.actor_net();
-        let h = self.config().hidden;
+        let (h, r) = (self.config().hidden, self.config().recurrent_units);
         ModelSpec {
             arch: Arch::Td3,
-            obs_dim: a.in_dim(),
+            obs_dim: a.in_dim() - r,
             act_dim: a.out_dim(),
             hidden: h,
             latent: h,
+            recurrent: r,
         }
     }
 
     fn inference_layers(&self) -> Vec<(Linear, &[f32])> {
-        self.actor_net()
+        let mut layers: Vec<(Linear, &[f32])> = self
+            .actor_net()
             .layers
             .iter()
             .map(|l| (*l, self.actor.params.as_slice()))
-            .collect()
+            .collect();
+        layers.extend(memory_layers(self.recurrence.as_ref()));
+        layers
     }
 }
 
 impl Exportable for Itd3 {
     fn model_spec(&self) -> ModelSpec {
         let c = self.config();
+        let r = c.td3.recurrent_units;
         ModelSpec {
             arch: Arch::Itd3,
-            obs_dim: self.nets.actor.l0.inp,
+            obs_dim: self.nets.actor.l0.inp - r,
             act_dim: self.nets.actor.l3.out,
             hidden: c.td3.hidden,
             latent: c.latent,
+            recurrent: r,
         }
     }
 
     fn inference_layers(&self) -> Vec<(Linear, &[f32])> {
-        Itd3::inference_layers(self)
+        let mut layers = Itd3::inference_layers(self);
+        layers.extend(memory_layers(self.recurrence.as_ref()));
+        layers
     }
+}
+
+/// A learned memory's layers in weight-file order (input, then recurrent; gates z, r, n in
+/// that order of rows), after the actor's; none without a memory.
+fn memory_layers(r: Option<&Recurrence>) -> Vec<(Linear, &[f32])> {
+    r.map_or_else(Vec::new, |r| {
+        let (gru, p) = (r.memory.gru, r.net.params.as_slice());
+        vec![(gru.input, p), (gru.recurrent, p)]
+    })
 }
 
 /// Encodes the agent's policy for `obs` in the given encoding.
@@ -80,6 +98,7 @@ pub fn policy_from_file(bytes: &[u8]) -> Result<Box<dyn Policy + Send>, WeightEr
     let td3 = Td3Config {
         hidden: m.hidden,
         batch_size: 1,
+        recurrent_units: m.recurrent,
         ..Td3Config::default()
     };
     // copies layer `i` of the file into `layer`'s place in `p`
@@ -108,6 +127,7 @@ pub fn policy_from_file(bytes: &[u8]) -> Result<Box<dyn Policy + Send>, WeightEr
             for (i, l) in layers.iter().enumerate() {
                 fill(i, l, &mut a.actor.params)?;
             }
+            fill_memory(&mut a.recurrence, layers.len(), fill)?;
             Box::new(a)
         }
         Arch::Itd3 => {
@@ -126,7 +146,22 @@ pub fn policy_from_file(bytes: &[u8]) -> Result<Box<dyn Policy + Send>, WeightEr
             for (i, l) in a.nets.actor.layers().iter().enumerate() {
                 fill(3 + i, l, &mut a.actor.params)?;
             }
+            fill_memory(&mut a.recurrence, 7, fill)?;
             Box::new(a)
         }
     })
+}
+
+/// Copies a file's memory layers, from layer `first` on, into a rebuilt learner's memory.
+fn fill_memory(
+    r: &mut Option<Recurrence>,
+    first: usize,
+    fill: impl Fn(usize, &Linear, &mut [f32]) -> Result<(), WeightError>,
+) -> Result<(), WeightError> {
+    if let Some(r) = r {
+        let gru = r.memory.gru;
+        fill(first, &gru.input, &mut r.net.params)?;
+        fill(first + 1, &gru.recurrent, &mut r.net.params)?;
+    }
+    Ok(())
 }

@@ -392,6 +392,24 @@ impl RunConfig {
                 0,
                 MAX_ACTION_SEARCH,
             ),
+            (
+                "agent.td3.recurrent_units",
+                self.agent.td3.recurrent_units,
+                0,
+                max_width,
+            ),
+            (
+                "agent.td3.recurrent_burn_in",
+                self.agent.td3.recurrent_burn_in,
+                0,
+                MAX_TRAINING_EPISODE_STEPS,
+            ),
+            (
+                "agent.td3.recurrent_block",
+                self.agent.td3.recurrent_block,
+                1,
+                self.agent.td3.batch_size,
+            ),
         ];
         // an absent training episode length is the world's own, checked with the world
         let training_episode_steps = self
@@ -1442,6 +1460,50 @@ mod tests {
         let (short, adapted) = world_for_weights(&room, &bytes).unwrap();
         assert_eq!(adapted.max_range, None);
         assert!(RuntimePolicy::load(&bytes, &short.obs_spec()).is_err());
+    }
+
+    /// A policy with a learned memory is written as format 4 with the memory's layers, and
+    /// the trainer's networks rebuilt from the file act as the agent does, step after step
+    /// (the state carried) and after a reset; the runtime refuses the file, by name.
+    #[test]
+    fn a_learned_memory_round_trips_through_its_weight_file() {
+        use crate::rl::agent::Policy;
+        let mut cfg = tiny_config_for_tests();
+        cfg.agent.td3.recurrent_units = 5;
+        for algo in [Algo::Td3, Algo::Itd3] {
+            cfg.algo = algo;
+            let mut agent = AnyAgent::new(&cfg, obs_dim(&cfg.world));
+            let bytes = weight_file(&agent, &cfg.world.obs_spec(), Encoding::F32).unwrap();
+            assert_eq!(
+                bytes[4..6],
+                itd3_core::weights::FORMAT_VERSION.to_le_bytes()
+            );
+            let file = itd3_core::WeightFile::decode(&bytes).unwrap();
+            assert_eq!(file.header.model.recurrent, 5);
+            assert_eq!(file.header.model.obs_dim, obs_dim(&cfg.world));
+            let mut rebuilt = crate::run::export::policy_from_file(&bytes).unwrap();
+            let n = obs_dim(&cfg.world);
+            let (mut a, mut b) = ([0.0f32; 2], [0.0f32; 2]);
+            let mut moved = false;
+            for step in 0..12 {
+                if step == 8 {
+                    agent.reset();
+                    rebuilt.reset();
+                }
+                let obs: Vec<f32> = (0..n)
+                    .map(|j| ((step * n + j) as f32 * 0.37).sin())
+                    .collect();
+                agent.act(&obs, &mut a);
+                rebuilt.act(&obs, &mut b);
+                assert_eq!(a, b, "{algo:?} step {step}");
+                moved |= step > 0 && a != [0.0; 2];
+            }
+            assert!(moved);
+            assert!(matches!(
+                RuntimePolicy::load(&bytes, &cfg.world.obs_spec()),
+                Err(RunError::Weights(e)) if e.contains("learned memory")
+            ));
+        }
     }
 
     fn agent_without_memory() -> AnyAgent {
