@@ -1615,17 +1615,24 @@ mod tests {
     fn a_run_killed_mid_episode_and_resumed_ends_with_the_same_weights_bit_for_bit() {
         // n-step returns: the checkpoint must carry the episode's pending steps too; a buffer
         // of 500 has wrapped by step 800, so that checkpoint keeps the buffer, not the actions
-        for (algo, threads, n_step, capacity) in [
-            (Algo::Itd3, 2, 1, 1_000_000),
-            (Algo::Itd3, 1, 8, 1_000_000),
-            (Algo::Td3, 1, 1, 500),
-            (Algo::Td3, 1, 5, 500),
+        // a learned memory: its network, the acting policy's state mid-episode and the
+        // episode steps the replay draws its windows by must resume too
+        for (algo, threads, n_step, capacity, memory) in [
+            (Algo::Itd3, 2, 1, 1_000_000, 0),
+            (Algo::Itd3, 1, 8, 1_000_000, 0),
+            (Algo::Td3, 1, 1, 500, 0),
+            (Algo::Td3, 1, 5, 500, 0),
+            (Algo::Itd3, 2, 8, 1_000_000, 4),
+            (Algo::Td3, 1, 5, 500, 4),
         ] {
             let mut cfg = tiny_config_for_tests();
             cfg.algo = algo;
             cfg.threads = threads;
             cfg.train.n_step = n_step;
             cfg.train.replay_capacity = capacity;
+            cfg.agent.td3.recurrent_units = memory;
+            cfg.agent.td3.recurrent_burn_in = 6;
+            cfg.agent.td3.recurrent_block = 4;
             cfg.world = WorldConfig::generated(); // procedural rooms must replay too
             cfg.world.sensor.noise_std = 0.02; // the noise stream must resume too
             let (straight, _) = train_through(&cfg, None);
@@ -1635,7 +1642,7 @@ mod tests {
             assert_eq!(
                 agent_bits(&straight),
                 agent_bits(&resumed),
-                "{algo:?} on {threads} threads, n-step {n_step}, buffer {capacity}"
+                "{algo:?} on {threads} threads, n-step {n_step}, buffer {capacity}, memory {memory}"
             );
         }
     }
