@@ -22,6 +22,39 @@ pub fn tanh(x: f32) -> f32 {
     libm::tanhf(x)
 }
 
+/// The logistic function `1 / (1 + e^(−x))` (libm's `expf`; 0 and 1 at the far ends).
+#[inline]
+pub fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + libm::expf(-x))
+}
+
+/// One step of a GRU cell (PyTorch's, the trainer's `nn::Gru`) on its state `h` (`H`),
+/// given each gate's input part `gx = W x + b` and recurrent part `gh = U h + c` (`3H`
+/// each, gates z, r, n in that order): `z = σ(gx_z + gh_z)`, `r = σ(gx_r + gh_r)`,
+/// `n = tanh(gx_n + r ⊙ gh_n)`, `h ← (1 − z) ⊙ n + z ⊙ h`. Does nothing if the gates are
+/// shorter than `3H`.
+pub fn gru_update(gx: &[f32], gh: &[f32], h: &mut [f32]) {
+    let units = h.len();
+    let (xz, xr, xn) = (gate(gx, 0, units), gate(gx, 1, units), gate(gx, 2, units));
+    let (hz, hr, hn) = (gate(gh, 0, units), gate(gh, 1, units), gate(gh, 2, units));
+    if xn.len() < units || hn.len() < units {
+        return;
+    }
+    let inputs = xz.iter().zip(xr).zip(xn);
+    let recurrent = hz.iter().zip(hr).zip(hn);
+    for (state, (((xz, xr), xn), ((hz, hr), hn))) in h.iter_mut().zip(inputs.zip(recurrent)) {
+        let z = sigmoid(xz + hz);
+        let r = sigmoid(xr + hr);
+        let n = tanh(xn + r * hn);
+        *state = (1.0 - z) * n + z * *state;
+    }
+}
+
+/// Gate `k` of `units` features of a GRU's `3H` pre-activations (empty past their end).
+fn gate(g: &[f32], k: usize, units: usize) -> &[f32] {
+    g.get(k * units..(k + 1) * units).unwrap_or(&[])
+}
+
 /// The AvgL1Norm denominator `max(mean|x|, eps)` of one feature vector.
 #[inline]
 pub fn avg_l1_denominator(x: &[f32]) -> f32 {
@@ -76,6 +109,32 @@ mod tests {
         assert_eq!(tanh(0.0), 0.0);
         assert!((tanh(1.0) - 0.761_594_2).abs() < 1e-6);
         assert_eq!(tanh(100.0), 1.0);
+    }
+
+    #[test]
+    fn a_gru_step_by_hand() {
+        // two units; gates z, r, n of each
+        let gx = [0.5, -1.0, 0.2, 0.3, 1.5, -0.4];
+        let gh = [0.1, 0.0, -0.3, 0.2, 0.6, 0.8];
+        let mut h = [0.25, -0.5];
+        let sig = |a: f64| 1.0 / (1.0 + (-a).exp());
+        let want: Vec<f64> = (0..2)
+            .map(|j| {
+                let z = sig(gx[j] as f64 + gh[j] as f64);
+                let r = sig(gx[2 + j] as f64 + gh[2 + j] as f64);
+                let n = (gx[4 + j] as f64 + r * gh[4 + j] as f64).tanh();
+                (1.0 - z) * n + z * h[j] as f64
+            })
+            .collect();
+        gru_update(&gx, &gh, &mut h);
+        for (got, want) in h.iter().zip(want) {
+            assert!((*got as f64 - want).abs() < 1e-6, "{got} against {want}");
+        }
+        // gates too short leave the state as it was
+        let before = h;
+        gru_update(&gx[..5], &gh, &mut h);
+        assert_eq!(h, before);
+        assert_eq!((sigmoid(-200.0), sigmoid(200.0)), (0.0, 1.0));
     }
 
     #[test]

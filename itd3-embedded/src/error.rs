@@ -15,12 +15,6 @@ pub enum Error {
         /// Floats available.
         available: usize,
     },
-    /// The model has a learned memory (a recurrent cell), which this runtime does not run
-    /// yet: it would read the cell's state as part of its input.
-    LearnedMemory {
-        /// State features of the memory.
-        units: usize,
-    },
 }
 
 impl core::fmt::Display for Error {
@@ -30,10 +24,6 @@ impl core::fmt::Display for Error {
             Error::ScratchTooSmall { needed, available } => write!(
                 f,
                 "model needs {needed} floats of scratch but the policy was built with {available}"
-            ),
-            Error::LearnedMemory { units } => write!(
-                f,
-                "model has a learned memory of {units} features, which this runtime does not run yet"
             ),
         }
     }

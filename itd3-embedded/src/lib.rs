@@ -35,6 +35,12 @@
 //! has three more inputs to its first layers: ITD3 compact then takes 298,760 / 79,632 bytes of
 //! flash and 2,184 bytes of scratch, and the caller keeps a 24-byte `itd3_core::History`.
 //!
+//! A policy with a learned memory (weight format 4, `ModelSpec::recurrent`: a GRU cell whose
+//! state the actor reads after the observation) carries the cell's state in its scratch from
+//! one `act` to the next; call [`Policy::reset`] when a new goal begins. With 32 features ITD3
+//! compact takes 336,264 / 90,352 bytes of flash, 3,068 bytes of scratch (the state, and both
+//! products of the cell's gates) and 83,168 MACs per `act`.
+//!
 //! Flash holds the weight file (the tensor bytes above plus a header of a few hundred bytes)
 //! and the code; RAM is the `Policy` value: its scratch (`4 · scratch_floats`) plus the
 //! layer views (a few hundred bytes). The figures come from `itd3_core::ModelSpec`'s `const`
@@ -44,8 +50,8 @@
 //!
 //! - Code: the whole golden-vector firmware (runtime, semihosting, formatting, startup) is
 //!   40,608 bytes of `.text`; the no-panic firmware (load + `act` only) is 20,572 bytes.
-//! - RAM: `Policy` for ITD3 compact is 2,456 bytes (on the stack; `.data` 0, `.bss` 8), and a
-//!   serving [`serve::Server`] 6,884 bytes; the golden firmware prints both
+//! - RAM: `Policy` for ITD3 compact is 2,524 bytes (on the stack; `.data` 0, `.bss` 8), and a
+//!   serving [`serve::Server`] 6,956 bytes; the golden firmware prints both
 //!   (`cargo run --release --bin golden`).
 //! - Instructions per `act`, ITD3 compact (`itd3-firmware/count-instructions.sh`): 280,486
 //!   with f32 weights, 433,965 with int8. The f32 inner loop is two `vldr` and one `vmla` per
@@ -58,7 +64,7 @@
 //!
 //! [`serve::Server`] is the controller's side of `itd3_core::wire`: feed it the bytes a UART
 //! receives and it hands back the reply frame, with the policy's action or a typed error for a
-//! bad frame. Its RAM is fixed by its type: 6,884 bytes for ITD3 compact (a 4,167-byte frame
+//! bad frame. Its RAM is fixed by its type: 6,956 bytes for ITD3 compact (a 4,167-byte frame
 //! buffer, the reply scratch, the policy); a decoded message (4,136 bytes) lives on the stack
 //! while a frame is handled. The `hil` firmwares (`itd3-firmware`, `boards/nrf52840-dk`) are a
 //! UART driver around it, and they link only if the serving loop cannot panic.

@@ -11,9 +11,16 @@ use itd3_core::{
 use crate::kernels::{dense, relu, tanh};
 use crate::Error;
 
-/// Floats of scratch a model needs: its activations plus one observation.
+/// Floats of scratch a model needs: its activations plus one observation (a learned memory's
+/// state, which the scratch carries from one call to the next, among the activations).
 pub const fn scratch_floats(model: &ModelSpec) -> usize {
     model.activation_floats() + model.obs_dim
+}
+
+/// Where the observation starts in the scratch: after the activations, but for a learned
+/// memory's state, which follows it (the actor reads `[observation, state]`).
+const fn obs_offset(model: &ModelSpec) -> usize {
+    model.activation_floats().saturating_sub(model.recurrent)
 }
 
 /// One decision: the policy's normalised output and the velocity command it scales to.
@@ -48,11 +55,6 @@ impl<'a, const N: usize> Policy<'a, N> {
 
     fn from_file(file: WeightFile<'a>) -> Result<Self, Error> {
         let model = file.header.model;
-        if model.recurrent > 0 {
-            return Err(Error::LearnedMemory {
-                units: model.recurrent,
-            });
-        }
         let needed = scratch_floats(&model);
         if needed > N {
             return Err(Error::ScratchTooSmall {
@@ -100,8 +102,8 @@ impl<'a, const N: usize> Policy<'a, N> {
     /// layer's rounding to. [`Self::act`] is this with an observer that does nothing.
     pub fn act_observing(&mut self, obs: &[f32], mut observe: impl FnMut(usize, &[f32])) -> Action {
         let n = self.model.obs_dim;
-        let act_floats = self.model.activation_floats();
-        if let Some(dst) = self.scratch.get_mut(act_floats..act_floats + n) {
+        let at = obs_offset(&self.model);
+        if let Some(dst) = self.scratch.get_mut(at..at + n) {
             dst.fill(0.0);
             for (d, &v) in dst.iter_mut().zip(obs) {
                 *d = clamp_unit(v);
@@ -121,9 +123,9 @@ impl<'a, const N: usize> Policy<'a, N> {
         history: &History,
     ) -> Action {
         let n = self.model.obs_dim;
-        let act_floats = self.model.activation_floats();
+        let at = obs_offset(&self.model);
         let spec = self.obs_spec;
-        let built = match self.scratch.get_mut(act_floats..act_floats + n) {
+        let built = match self.scratch.get_mut(at..at + n) {
             Some(dst) => spec
                 .observe_relative(scan, goal_in_robot, history, dst)
                 .is_ok(),
@@ -134,6 +136,29 @@ impl<'a, const N: usize> Policy<'a, N> {
         } else {
             Action::default()
         }
+    }
+
+    /// Forgets the episode so far: a learned memory's state back to zero, as a new goal (an
+    /// episode) begins. A memoryless policy has nothing to forget.
+    pub fn reset(&mut self) {
+        let (at, n, r) = (
+            obs_offset(&self.model),
+            self.model.obs_dim,
+            self.model.recurrent,
+        );
+        if let Some(state) = self.scratch.get_mut(at + n..at + n + r) {
+            state.fill(0.0);
+        }
+    }
+
+    /// The learned memory's state (empty without one).
+    pub fn memory_state(&self) -> &[f32] {
+        let (at, n, r) = (
+            obs_offset(&self.model),
+            self.model.obs_dim,
+            self.model.recurrent,
+        );
+        self.scratch.get(at + n..at + n + r).unwrap_or(&[])
     }
 
     /// The network on the observation at the end of the scratch; the stop action if the
@@ -154,16 +179,28 @@ impl<'a, const N: usize> Policy<'a, N> {
             scratch,
             ..
         } = self;
-        let (h, d, m) = (model.hidden, model.latent, model.act_dim);
+        let (h, d, m, r) = (model.hidden, model.latent, model.act_dim, model.recurrent);
+        // scratch: the activations | a memory's gates (2 · 3r) | the observation (n) and a
+        // memory's state (r), which the actor reads as one input
         let mut rest: &mut [f32] = scratch;
-        let acts = carve(&mut rest, model.activation_floats())?;
-        let obs = carve(&mut rest, model.obs_dim)?;
+        let acts = carve(&mut rest, model.activation_floats().saturating_sub(7 * r))?;
+        let (gx, gh) = (carve(&mut rest, 3 * r)?, carve(&mut rest, 3 * r)?);
+        let input = carve(&mut rest, model.obs_dim + r)?;
+        if r > 0 {
+            // the memory's step over this observation: h ← GRU(h, o), its layers the last two
+            let first = model.layer_count().saturating_sub(2);
+            let (obs, state) = input.split_at_mut_checked(model.obs_dim)?;
+            layer(l.get(first)?, first, obs, gx, observe);
+            layer(l.get(first + 1)?, first + 1, state, gh, observe);
+            math::gru_update(gx, gh, state);
+        }
+        let (input, obs) = (&*input, input.get(..model.obs_dim)?);
         let mut acts: &mut [f32] = acts;
         let out = match model.arch {
             Arch::Td3 => {
                 // scratch: a (h) | b (h) | out (m)
                 let (a, b) = (carve(&mut acts, h)?, carve(&mut acts, h)?);
-                layer(&l[0], 0, obs, a, observe);
+                layer(&l[0], 0, input, a, observe);
                 relu(a);
                 layer(&l[1], 1, a, b, observe);
                 relu(b);
@@ -183,7 +220,7 @@ impl<'a, const N: usize> Policy<'a, N> {
                 math::avg_l1_norm(z);
                 // actor: tanh(A3 relu(A2 relu(A1 [AvgL1Norm(A0 s), z])))
                 let (head, tail) = cat.split_at_mut_checked(h)?;
-                layer(&l[3], 3, obs, head, observe);
+                layer(&l[3], 3, input, head, observe);
                 math::avg_l1_norm(head);
                 for (t, &zv) in tail.iter_mut().zip(z.iter()) {
                     *t = zv;
@@ -268,23 +305,73 @@ mod tests {
         assert!(p.act(&[0.5; 100]).normalized.iter().all(|v| v.is_finite()));
     }
 
+    const MEMORY: ModelSpec = ModelSpec {
+        recurrent: 6,
+        ..MODEL
+    };
+
     #[test]
     fn the_observer_sees_every_layer_input_once_in_order() {
-        for model in [MODEL, ModelSpec::new(Arch::Td3, Preset::Compact, 29)] {
+        let td3 = ModelSpec::new(Arch::Td3, Preset::Compact, 29);
+        let td3_memory = ModelSpec {
+            recurrent: 6,
+            ..td3
+        };
+        for model in [MODEL, td3, MEMORY, td3_memory] {
             let mut p =
-                Policy::<'static, { scratch_floats(&MODEL) }>::new(file(&model, 1.0)).unwrap();
+                Policy::<'static, { scratch_floats(&MEMORY) }>::new(file(&model, 1.0)).unwrap();
             let obs: Vec<f32> = (0..29).map(|i| (i as f32 * 0.37).sin()).collect();
             let mut seen = Vec::new();
             let a = p.act_observing(&obs, |i, x| seen.push((i, x.to_vec())));
+            p.reset();
             assert_eq!(a, p.act(&obs));
+            // a memory's two layers first (its step), then the rest in file order
+            let count = model.layer_count();
+            let first = if model.recurrent > 0 { count - 2 } else { 0 };
             let order: Vec<usize> = seen.iter().map(|(i, _)| *i).collect();
-            assert_eq!(order, (0..model.layer_count()).collect::<Vec<_>>());
+            let want: Vec<usize> = (first..count).chain(0..first.max(count - first)).collect();
+            let want = if model.recurrent > 0 {
+                want
+            } else {
+                (0..count).collect()
+            };
+            assert_eq!(order, want);
             for (i, x) in &seen {
                 assert_eq!(x.len(), model.layer(*i).inp, "layer {i}");
             }
             // the first layer reads the observation (inside [-1, 1], so unclamped)
             assert_eq!(seen[0].1, obs);
         }
+    }
+
+    /// A learned memory's state carries from one call to the next, is what the cell's formula
+    /// gives, reaches the actor, and goes back to zero on a reset.
+    #[test]
+    fn a_memory_carries_its_state_and_forgets_it_on_reset() {
+        let bytes = file(&MEMORY, 1.0);
+        let mut p = Policy::<'static, { scratch_floats(&MEMORY) }>::new(bytes).unwrap();
+        let wf = WeightFile::decode(bytes).unwrap();
+        let obs: Vec<f32> = (0..29).map(|i| (i as f32 * 0.61).cos()).collect();
+        let dense_of = |i: usize, x: &[f32]| {
+            let mut y = vec![0.0; MEMORY.layer(i).out];
+            dense(&wf.layer(i).unwrap(), x, &mut y);
+            y
+        };
+        let mut h = vec![0.0f32; 6];
+        let mut actions = Vec::new();
+        for _ in 0..5 {
+            let (gx, gh) = (dense_of(7, &obs), dense_of(8, &h));
+            math::gru_update(&gx, &gh, &mut h);
+            actions.push(p.act(&obs));
+        }
+        let (first, later) = (actions[0], actions[4]);
+        assert_eq!(p.memory_state(), &h[..], "the state after five steps");
+        assert_ne!(first, later, "the actor reads the state");
+        p.reset();
+        assert!(p.memory_state().iter().all(|&v| v == 0.0));
+        assert_eq!(p.act(&obs), first, "a reset starts the episode afresh");
+        let plain = Policy::<'static, { scratch_floats(&MODEL) }>::new(file(&MODEL, 1.0)).unwrap();
+        assert!(plain.memory_state().is_empty());
     }
 
     #[test]
@@ -411,5 +498,19 @@ mod tests {
             (298_760, 79_632, 2_184)
         );
         assert_eq!(core::mem::size_of::<History>(), 24);
+        // with a learned memory of 32 features
+        let m = ModelSpec {
+            recurrent: 32,
+            ..ModelSpec::new(Arch::Itd3, Preset::Compact, n)
+        };
+        assert_eq!(
+            (
+                m.f32_bytes(),
+                m.int8_bytes(),
+                4 * scratch_floats(&m),
+                m.inference_macs()
+            ),
+            (336_264, 90_352, 3_068, 83_168)
+        );
     }
 }

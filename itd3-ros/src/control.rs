@@ -8,7 +8,8 @@
 //! - the latest scan is usable (`crate::scan`).
 //!
 //! One command is computed per new scan, and at most one per control period. A new goal, and any
-//! stop, resets the previous action the policy sees to zero, as at the start of an episode.
+//! stop, resets the previous action the policy sees to zero (and a learned memory's state), as
+//! at the start of an episode.
 
 use std::time::{Duration, Instant};
 
@@ -161,7 +162,14 @@ impl<'a> Controller<'a> {
     /// A goal arrived: the next command starts a new episode.
     pub fn on_goal(&mut self, goal: PoseStamped) {
         self.goal = Some(goal);
+        self.forget();
+    }
+
+    /// Forgets the episode so far: the previous action, the observation's traces and a
+    /// learned memory's state, as at the start of an episode.
+    fn forget(&mut self) {
         self.history.reset();
+        self.policy.reset();
     }
 
     /// Why the robot must stand still at `now`, if it must.
@@ -219,7 +227,7 @@ impl<'a> Controller<'a> {
     /// `None` otherwise (the base keeps the last command).
     pub fn decide(&mut self, now: Instant) -> Option<Command> {
         if let Some(stop) = self.stop_reason(now) {
-            self.history.reset();
+            self.forget();
             self.last_drive = None;
             return Some(Command::Stop(stop));
         }
@@ -235,7 +243,7 @@ impl<'a> Controller<'a> {
             Ok(scan) => scan,
             Err(e) => {
                 self.scan_used = true;
-                self.history.reset();
+                self.forget();
                 return Some(Command::Stop(Stop::BadScan(e)));
             }
         };

@@ -5,7 +5,10 @@
 //! the `faer_matmul` group measures faer's own f32 product at the shapes the updates use, in
 //! the same run, for the fraction of the machine's peak. Each timing loop runs inside its
 //! rayon pool, as the trainer's loop does. `mirror_rows` times the mirror images the loop
-//! writes into half of every batch before an update (`train --mirror`).
+//! writes into half of every batch before an update (`train --mirror`). `learned_memory`
+//! times ITD3 compact's update (with the default command's action search) without a memory
+//! and with one of 32 features (`--recurrent-units 32`), on a batch drawn as sequences from
+//! episodes of random states, and drawing that batch against a uniform one.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use faer::linalg::matmul::matmul;
@@ -13,7 +16,7 @@ use faer::{Accum, Mat, Par};
 use itd3_core::Preset;
 use itd3_train::rl::agent::Agent;
 use itd3_train::rl::itd3::{Itd3, Itd3Config};
-use itd3_train::rl::replay::Batch;
+use itd3_train::rl::replay::{Batch, ReplayBuffer, Transition};
 use itd3_train::rl::td3::Td3;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -144,6 +147,63 @@ fn bench_mirror(c: &mut Criterion) {
     });
 }
 
+/// A replay buffer of episodes of 20 to 499 steps of random states, 50,000 transitions.
+fn episodes() -> ReplayBuffer {
+    let mut rng = StdRng::seed_from_u64(1);
+    let mut rb = ReplayBuffer::new(50_000, OBS, ACT).with_step_states();
+    while rb.len() < 50_000 {
+        let len = rng.random_range(20..500u32);
+        for step in 0..len {
+            let mut draw =
+                |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };
+            let (obs, act, next) = (draw(OBS), draw(ACT), draw(OBS));
+            rb.push(Transition {
+                obs: &obs,
+                act: &act,
+                rew: 0.0,
+                next_obs: &next,
+                step_obs: &next,
+                terminal: step + 1 == len,
+                horizon: 8.min(len - step),
+                step,
+            });
+        }
+    }
+    rb
+}
+
+fn bench_learned_memory(c: &mut Criterion) {
+    let rb = episodes();
+    let mut group = c.benchmark_group("learned_memory_compact_b256");
+    group.sample_size(20);
+    let pool = pool(1);
+    for units in [0, 32] {
+        let mut cfg = Itd3Config::default();
+        cfg.td3.hidden = Preset::Compact.hidden();
+        cfg.latent = Preset::Compact.latent();
+        cfg.td3.action_search = 8;
+        cfg.td3.batch_size = BATCH;
+        cfg.td3.recurrent_units = units;
+        let mut agent = Itd3::new(OBS, ACT, cfg, 0, 1);
+        let mut batch = Batch::new(BATCH, OBS, ACT);
+        let mut rng = StdRng::seed_from_u64(2);
+        match agent.sequence_spec(8) {
+            Some(spec) => rb.sample_sequences(&mut rng, &mut batch, spec),
+            None => rb.sample(&mut rng, &mut batch),
+        }
+        let id = BenchmarkId::new("update_units", units);
+        group.bench_function(id, |b| pool.install(|| b.iter(|| agent.update(&batch))));
+        let id = BenchmarkId::new("sample_units", units);
+        group.bench_function(id, |b| {
+            b.iter(|| match agent.sequence_spec(8) {
+                Some(spec) => rb.sample_sequences(&mut rng, &mut batch, spec),
+                None => rb.sample(&mut rng, &mut batch),
+            })
+        });
+    }
+    group.finish();
+}
+
 /// A rayon pool of exactly `threads` workers, as the trainer runs.
 fn pool(threads: usize) -> rayon::ThreadPool {
     rayon::ThreadPoolBuilder::new()
@@ -218,6 +278,7 @@ criterion_group!(
     bench_updates,
     bench_action_search,
     bench_mirror,
-    bench_faer
+    bench_faer,
+    bench_learned_memory
 );
 criterion_main!(benches);

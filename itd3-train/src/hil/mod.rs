@@ -522,6 +522,17 @@ pub fn run_episodes<L: Link>(
     input: Input,
 ) -> Result<HilReport, HilError> {
     board.expect_weights(weights)?;
+    let model = itd3_core::WeightFile::decode(weights)
+        .map_err(|e| HilError::Setup(e.to_string()))?
+        .header
+        .model;
+    if model.recurrent > 0 {
+        // the board would carry the cell's state from one episode into the next
+        return Err(HilError::Setup(format!(
+            "the policy has a learned memory ({} features), which the wire protocol cannot              reset on the board yet",
+            model.recurrent
+        )));
+    }
     let mut env = NavWorld::new(world.clone()).map_err(|e| HilError::Setup(e.to_string()))?;
     if board.info().obs != *env.obs_spec() {
         return Err(HilError::Mismatch(format!(

@@ -1025,6 +1025,10 @@ impl Policy for RuntimePolicy<'_> {
         let a = self.runtime.act(obs);
         action[..2].copy_from_slice(&a.normalized);
     }
+
+    fn reset(&mut self) {
+        self.runtime.reset();
+    }
 }
 
 /// What [`world_for_weights`] changed in a world's sensor to feed a weight file's policy.
@@ -1462,9 +1466,10 @@ mod tests {
         assert!(RuntimePolicy::load(&bytes, &short.obs_spec()).is_err());
     }
 
-    /// A policy with a learned memory is written as format 4 with the memory's layers, and
-    /// the trainer's networks rebuilt from the file act as the agent does, step after step
-    /// (the state carried) and after a reset; the runtime refuses the file, by name.
+    /// A policy with a learned memory is written as format 4 with the memory's layers; the
+    /// trainer's networks rebuilt from the file act as the agent does, bit for bit, step after
+    /// step (the state carried) and after a reset, and the runtime within 1e-5 of them (its
+    /// cell's σ and tanh are libm's, the trainer's from its vectorised exponential).
     #[test]
     fn a_learned_memory_round_trips_through_its_weight_file() {
         use crate::rl::agent::Policy;
@@ -1482,27 +1487,29 @@ mod tests {
             assert_eq!(file.header.model.recurrent, 5);
             assert_eq!(file.header.model.obs_dim, obs_dim(&cfg.world));
             let mut rebuilt = crate::run::export::policy_from_file(&bytes).unwrap();
+            let mut runtime = RuntimePolicy::load(&bytes, &cfg.world.obs_spec()).unwrap();
             let n = obs_dim(&cfg.world);
-            let (mut a, mut b) = ([0.0f32; 2], [0.0f32; 2]);
-            let mut moved = false;
+            let (mut a, mut b, mut c) = ([0.0f32; 2], [0.0f32; 2], [0.0f32; 2]);
             for step in 0..12 {
                 if step == 8 {
                     agent.reset();
                     rebuilt.reset();
+                    runtime.reset();
                 }
                 let obs: Vec<f32> = (0..n)
                     .map(|j| ((step * n + j) as f32 * 0.37).sin())
                     .collect();
                 agent.act(&obs, &mut a);
                 rebuilt.act(&obs, &mut b);
+                runtime.act(&obs, &mut c);
                 assert_eq!(a, b, "{algo:?} step {step}");
-                moved |= step > 0 && a != [0.0; 2];
+                for (x, y) in a.iter().zip(&c) {
+                    assert!(
+                        (x - y).abs() <= 1e-5,
+                        "{algo:?} step {step}: {a:?} against {c:?}"
+                    );
+                }
             }
-            assert!(moved);
-            assert!(matches!(
-                RuntimePolicy::load(&bytes, &cfg.world.obs_spec()),
-                Err(RunError::Weights(e)) if e.contains("learned memory")
-            ));
         }
     }
 

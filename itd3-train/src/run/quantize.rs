@@ -215,13 +215,14 @@ pub fn calibrate_layer(
 }
 
 /// The f32 policy's own observations over the first `episodes` validation episodes of `world`
-/// for run seed `seed` (`(steps, obs_dim)` row-major): what [`calibrated_int8`] fits to.
+/// for run seed `seed`, one list per episode (`(steps, obs_dim)` row-major each): what
+/// [`calibrated_int8`] fits to.
 pub fn calibration_observations(
     f32_file: &[u8],
     world: &WorldConfig,
     seed: u64,
     episodes: u64,
-) -> Result<Vec<f32>, RunError> {
+) -> Result<Vec<Vec<f32>>, RunError> {
     let mut env = NavWorld::new(world.clone())?;
     let mut policy = itd3_embedded::Policy::<EVAL_SCRATCH>::new(f32_file)
         .map_err(|e| RunError::Weights(e.to_string()))?;
@@ -236,37 +237,46 @@ pub fn calibration_observations(
     let mut seen = Vec::new();
     for k in 0..episodes {
         env.reset(EpisodeSet::Validation(seed).episode(k), &mut obs);
+        policy.reset();
+        let mut episode = Vec::new();
         loop {
-            seen.extend_from_slice(&obs);
+            episode.extend_from_slice(&obs);
             let action = policy.act(&obs).normalized;
             if env.step(&action, &mut obs).outcome != Outcome::Running {
                 break;
             }
         }
+        seen.push(episode);
     }
     Ok(seen)
 }
 
-/// Layer `layer`'s input for every observation (`obs_dim` floats each), as the runtime
-/// computes it on `file`: `(observations, inp)` row-major.
-fn layer_inputs(file: &[u8], layer: usize, observations: &[f32]) -> Result<Vec<f32>, RunError> {
+/// Layer `layer`'s input for every observation (`obs_dim` floats each) of every episode, as
+/// the runtime computes it on `file` (a learned memory's state starting afresh with each
+/// episode): `(observations, inp)` row-major.
+fn layer_inputs(file: &[u8], layer: usize, episodes: &[Vec<f32>]) -> Result<Vec<f32>, RunError> {
     let mut policy = itd3_embedded::Policy::<EVAL_SCRATCH>::new(file)
         .map_err(|e| RunError::Weights(e.to_string()))?;
     let n = policy.model().obs_dim;
     let mut inputs = Vec::new();
-    for obs in observations.chunks_exact(n) {
-        policy.act_observing(obs, |i, x| {
-            if i == layer {
-                inputs.extend_from_slice(x);
-            }
-        });
+    for episode in episodes {
+        policy.reset();
+        for obs in episode.chunks_exact(n) {
+            policy.act_observing(obs, |i, x| {
+                if i == layer {
+                    inputs.extend_from_slice(x);
+                }
+            });
+        }
     }
     Ok(inputs)
 }
 
-/// The int8 weight file of an f32 one, each layer fitted in order by [`calibrate_layer`] to
-/// its inputs over `observations` (`(samples, obs_dim)` row-major; [`calibration_observations`]).
-pub fn calibrated_int8(f32_file: &[u8], observations: &[f32]) -> Result<Vec<u8>, RunError> {
+/// The int8 weight file of an f32 one, each layer fitted by [`calibrate_layer`] to its inputs
+/// over `episodes` (each `(steps, obs_dim)` row-major; [`calibration_observations`]), in the
+/// order the runtime runs them (a learned memory's two layers first), each to the inputs the
+/// layers fitted before it give.
+pub fn calibrated_int8(f32_file: &[u8], episodes: &[Vec<f32>]) -> Result<Vec<u8>, RunError> {
     let weights = |e: WeightError| RunError::Weights(e.to_string());
     let file = WeightFile::decode(f32_file).map_err(weights)?;
     let (model, obs) = (file.header.model, file.header.obs);
@@ -283,11 +293,17 @@ pub fn calibrated_int8(f32_file: &[u8], observations: &[f32]) -> Result<Vec<u8>,
         };
         current.push((w.to_vec(), layer.bias.to_vec()));
     }
-    let mut fitted = Vec::with_capacity(current.len());
-    for i in 0..current.len() {
+    let count = current.len();
+    let order: Vec<usize> = if model.recurrent > 0 && count >= 2 {
+        (count - 2..count).chain(0..count - 2).collect()
+    } else {
+        (0..count).collect()
+    };
+    let mut fitted: Vec<Option<Int8Rows>> = (0..count).map(|_| None).collect();
+    for (k, &i) in order.iter().enumerate() {
         let inp = model.layer(i).inp;
-        let exact = layer_inputs(f32_file, i, observations)?;
-        let quantised = if i == 0 {
+        let exact = layer_inputs(f32_file, i, episodes)?;
+        let quantised = if k == 0 {
             exact.clone()
         } else {
             let params: Vec<LayerParams<'_>> = current
@@ -295,7 +311,7 @@ pub fn calibrated_int8(f32_file: &[u8], observations: &[f32]) -> Result<Vec<u8>,
                 .map(|(w, b)| LayerParams { weight: w, bias: b })
                 .collect();
             let partly = encode(&model, &obs, Encoding::F32, &params).map_err(weights)?;
-            layer_inputs(&partly, i, observations)?
+            layer_inputs(&partly, i, episodes)?
         };
         let (w, b) = &current[i];
         let rows = calibrate_layer(w, b, inp, &quantised, &exact);
@@ -306,10 +322,11 @@ pub fn calibrated_int8(f32_file: &[u8], observations: &[f32]) -> Result<Vec<u8>,
             .flat_map(|(q, &s)| q.iter().map(move |v| s * *v as f32))
             .collect();
         current[i] = (dequantised, rows.bias.clone());
-        fitted.push(rows);
+        fitted[i] = Some(rows);
     }
     let layers: Vec<Int8Layer<'_>> = fitted
         .iter()
+        .flatten()
         .map(|r| Int8Layer {
             values: &r.values,
             scales: &r.scales,
@@ -439,31 +456,44 @@ mod tests {
         assert!(mean.abs() < 1e-5, "mean error {mean}");
     }
 
-    /// Mean over `observations` of the largest action difference between two files.
-    fn action_error(a: &[u8], b: &[u8], observations: &[f32]) -> f32 {
+    /// Mean over the episodes' observations of the largest action difference between two
+    /// files (each policy reset at each episode's start).
+    fn action_error(a: &[u8], b: &[u8], episodes: &[Vec<f32>]) -> f32 {
         let mut pa = itd3_embedded::Policy::<EVAL_SCRATCH>::new(a).unwrap();
         let mut pb = itd3_embedded::Policy::<EVAL_SCRATCH>::new(b).unwrap();
         let n = pa.model().obs_dim;
-        let rows = observations.chunks_exact(n);
-        let count = rows.len() as f32;
-        rows.map(|o| {
-            let (x, y) = (pa.act(o).normalized, pb.act(o).normalized);
-            (x[0] - y[0]).abs().max((x[1] - y[1]).abs())
-        })
-        .sum::<f32>()
-            / count
+        let (mut sum, mut count) = (0.0f32, 0usize);
+        for episode in episodes {
+            pa.reset();
+            pb.reset();
+            for o in episode.chunks_exact(n) {
+                let (x, y) = (pa.act(o).normalized, pb.act(o).normalized);
+                sum += (x[0] - y[0]).abs().max((x[1] - y[1]).abs());
+                count += 1;
+            }
+        }
+        sum / count as f32
     }
 
     #[test]
     fn a_calibrated_file_acts_closer_to_its_f32_file_than_nearest_rounding() {
         let world = WorldConfig::default();
         let obs = world.obs_spec();
-        for arch in [itd3_core::Arch::Itd3, itd3_core::Arch::Td3] {
-            let model = itd3_core::ModelSpec::new(arch, itd3_core::Preset::Compact, obs.obs_dim());
+        // a learned memory's layers too (fitted first, as the runtime runs them)
+        for (arch, recurrent) in [
+            (itd3_core::Arch::Itd3, 0),
+            (itd3_core::Arch::Td3, 0),
+            (itd3_core::Arch::Itd3, 8),
+        ] {
+            let model = itd3_core::ModelSpec {
+                recurrent,
+                ..itd3_core::ModelSpec::new(arch, itd3_core::Preset::Compact, obs.obs_dim())
+            };
             let f32_file =
                 itd3_core::weights::synthetic(&model, &obs, Encoding::F32, 11, 0.4).unwrap();
             let seen = calibration_observations(&f32_file, &world, 0, 4).unwrap();
-            assert!(seen.len() >= 4 * obs.obs_dim() && seen.len().is_multiple_of(obs.obs_dim()));
+            assert_eq!(seen.len(), 4);
+            assert!(seen.iter().all(|e| e.len().is_multiple_of(obs.obs_dim())));
             let calibrated = calibrated_int8(&f32_file, &seen).unwrap();
             let plain =
                 itd3_core::weights::synthetic(&model, &obs, Encoding::Int8, 11, 0.4).unwrap();
@@ -476,7 +506,7 @@ mod tests {
             );
             assert!(
                 fitted < 0.5 * nearest,
-                "{arch:?}: {fitted} against {nearest}"
+                "{arch:?} with {recurrent} memory: {fitted} against {nearest}"
             );
             // the same inputs give the same file
             assert_eq!(calibrated_int8(&f32_file, &seen).unwrap(), calibrated);
@@ -493,7 +523,7 @@ mod tests {
             obs.obs_dim(),
         );
         let int8 = itd3_core::weights::synthetic(&model, &obs, Encoding::Int8, 1, 0.4).unwrap();
-        let seen = vec![0.0; 3 * obs.obs_dim()];
+        let seen = vec![vec![0.0; 3 * obs.obs_dim()]];
         let err = calibrated_int8(&int8, &seen).unwrap_err().to_string();
         assert!(err.contains("needs an f32 weight file"), "{err}");
         let mut other = world.clone();
