@@ -8,13 +8,14 @@
 //! writes into half of every batch before an update (`train --mirror`). `learned_memory`
 //! times ITD3 compact's update (with the default command's action search) without a memory
 //! and with one of 32 features (`--recurrent-units 32`), on a batch drawn as sequences from
-//! episodes of random states, and drawing that batch against a uniform one.
+//! episodes of random states, drawing that batch against a uniform one, and one action of
+//! the policy (what exploration and every validation step pay).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, Par};
 use itd3_core::Preset;
-use itd3_train::rl::agent::Agent;
+use itd3_train::rl::agent::{Agent, Policy};
 use itd3_train::rl::itd3::{Itd3, Itd3Config};
 use itd3_train::rl::replay::{Batch, ReplayBuffer, Transition};
 use itd3_train::rl::td3::Td3;
@@ -193,6 +194,10 @@ fn bench_learned_memory(c: &mut Criterion) {
         }
         let id = BenchmarkId::new("update_units", units);
         group.bench_function(id, |b| pool.install(|| b.iter(|| agent.update(&batch))));
+        let obs: Vec<f32> = (0..OBS).map(|j| (j as f32 * 0.3).sin()).collect();
+        let mut action = [0.0f32; ACT];
+        let id = BenchmarkId::new("act_units", units);
+        group.bench_function(id, |b| b.iter(|| agent.act(&obs, &mut action)));
         let id = BenchmarkId::new("sample_units", units);
         group.bench_function(id, |b| {
             b.iter(|| match agent.sequence_spec(8) {
