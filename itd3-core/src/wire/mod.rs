@@ -28,8 +28,10 @@ use serde::{Deserialize, Serialize};
 use crate::weights::crc32;
 use crate::{Encoding, History, ModelSpec, ObsSpec};
 
-/// Version of this protocol, exchanged in [`Message::Hello`] and [`BoardInfo`].
-pub const PROTOCOL_VERSION: u16 = 2;
+/// Version of this protocol, exchanged in [`Message::Hello`] and [`BoardInfo`]: 3 since the
+/// model spec in [`BoardInfo`] carries a learned memory's width (`ModelSpec::recurrent`), 2
+/// since [`Message::Scan`] carries the history.
+pub const PROTOCOL_VERSION: u16 = 3;
 /// Most raw LiDAR returns one [`Message::Scan`] carries (e.g. a 0.5° LiDAR: 720; 1024 leaves
 /// room for 0.36° ones).
 pub const MAX_SCAN_BEAMS: usize = 1024;

@@ -108,6 +108,27 @@ fn a_board_with_other_weights_is_refused_before_driving() {
     assert!(matches!(e, Err(HilError::Mismatch(_))), "{e:?}");
 }
 
+/// A policy with a learned memory would keep state on the board between requests: refused
+/// before any episode, by name.
+#[test]
+fn a_policy_with_a_learned_memory_is_refused_before_driving() {
+    let model = ModelSpec {
+        recurrent: 8,
+        ..ModelSpec::new(Arch::Itd3, Preset::Compact, ObsSpec::DEFAULT.obs_dim())
+    };
+    let weights =
+        itd3_core::weights::synthetic(&model, &ObsSpec::DEFAULT, itd3_core::Encoding::F32, 3, 0.5)
+            .unwrap();
+    let (link, _thread) = board(weights.clone());
+    let mut b = Board::connect(link, TIMEOUT, None).unwrap();
+    assert_eq!(b.info().model, model);
+    let e = run_episodes(&mut b, &weights, &WorldConfig::default(), 5, 0, Input::Scan);
+    assert!(
+        matches!(&e, Err(HilError::Setup(m)) if m.contains("learned memory")),
+        "{e:?}"
+    );
+}
+
 #[test]
 fn a_board_with_another_observation_spec_is_refused() {
     let weights = shipped("itd3-compact-f32.itd3");
