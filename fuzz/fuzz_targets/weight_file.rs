@@ -5,7 +5,9 @@
 //! load). Any panic is a bug.
 #![no_main]
 
-use itd3_core::weights::{crc32, FORMAT_VERSION, MAGIC, MEMORYLESS_FORMAT_VERSION};
+use itd3_core::weights::{
+    crc32, FORMAT_VERSION, MAGIC, MEMORYLESS_FORMAT_VERSION, OBSERVATION_MEMORY_FORMAT_VERSION,
+};
 use itd3_core::WeightFile;
 use itd3_embedded::Policy;
 use libfuzzer_sys::fuzz_target;
@@ -30,9 +32,10 @@ fuzz_target!(|data: &[u8]| {
     let mut framed = Vec::with_capacity(data.len() + 14);
     framed.extend_from_slice(&MAGIC);
     // the first byte picks the format version the payload is framed as
-    let version = match data.first().map(|b| b % 3) {
+    let version = match data.first().map(|b| b % 4) {
         Some(0) => FORMAT_VERSION,
         Some(1) => 1,
+        Some(2) => OBSERVATION_MEMORY_FORMAT_VERSION,
         _ => MEMORYLESS_FORMAT_VERSION,
     };
     framed.extend_from_slice(&version.to_le_bytes());
