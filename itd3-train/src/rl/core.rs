@@ -24,6 +24,11 @@
 //!    (`policy_average > 0`, ours) the average of the deployed networks (ITD3's latent
 //!    networks and the actor) moves towards them by that rate: [`Agent::swap_deployed`].
 //!
+//! With a learned memory ([`crate::rl::memory`], ours) the cell runs over the batch's windows
+//! first and each row's state is joined to its `s` and `s'` as extra columns, which every
+//! step above reads as part of the state; after step 7 the actor's loss flows back from
+//! those columns through time into the cell, which takes its Adam step with the actor's.
+//!
 //! **Parallel strategy:** the batch is split into one shard of rows per thread. Every per-row
 //! step runs on all shards at once, each matmul single-threaded (which uses small matmuls far
 //! better than splitting them); each shard's gradients are normalised by the full batch size,

@@ -42,7 +42,7 @@ pub struct Memory {
 
 impl Memory {
     /// A memory of `units` over `obs` observation features (and `privileged` after them) for
-    /// batches of `rows`, and its layout's parameter count.
+    /// batches of `rows`; its tapes grow to the largest windows a batch brings.
     pub fn new(obs: usize, privileged: usize, units: usize, rows: usize) -> Self {
         let mut layout = ParamLayout::new();
         let gru = Gru::new(&mut layout, obs, units);
