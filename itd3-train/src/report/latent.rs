@@ -53,6 +53,7 @@ pub fn latent_spread(
     let mut states = 0usize;
     for k in 0..episodes {
         env.reset(EpisodeSet::Test(seed).episode(k as u64), &mut obs);
+        policy.reset();
         loop {
             let action = policy
                 .act_observing(&obs, |i, x| {
