@@ -21,6 +21,7 @@ use crate::report::ship::{evaluate_rooms, test_rooms, ShippedFile};
 use crate::rl::agent::Agent;
 use crate::rl::eval::{evaluate, EvalReport};
 use crate::rl::seeds::EpisodeSet;
+use crate::rl::td3::{DEFAULT_RECURRENT_BLOCK, DEFAULT_RECURRENT_BURN_IN};
 use crate::rl::train::{Experience, LoopState, MetricsRow, Trainer};
 use crate::run::export::weight_file;
 use crate::run::finalists::Finalists;
@@ -320,10 +321,10 @@ struct TrainArgs {
     recurrent_units: usize,
     /// Steps of the episode before a block of sampled rows that the memory's window starts
     /// with (how far back training sees).
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = DEFAULT_RECURRENT_BURN_IN)]
     recurrent_burn_in: usize,
     /// Consecutive rows of one episode that share a window of the memory, at most.
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = DEFAULT_RECURRENT_BLOCK)]
     recurrent_block: usize,
     /// Run directory (default: runs/<algo>-<preset>-seed<seed>, numbered -2, -3, … if taken);
     /// an existing run directory is never overwritten.
@@ -572,10 +573,10 @@ struct CompareArgs {
     #[arg(long, default_value_t = 0)]
     recurrent_units: usize,
     /// The memory's burn-in in every run (as `train --recurrent-burn-in`).
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = DEFAULT_RECURRENT_BURN_IN)]
     recurrent_burn_in: usize,
     /// The memory's block in every run (as `train --recurrent-block`).
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = DEFAULT_RECURRENT_BLOCK)]
     recurrent_block: usize,
     /// Name of the README section to write (default: WORLD-PRESET, with `-share<S>` for a
     /// non-default training mix).

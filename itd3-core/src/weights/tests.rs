@@ -36,13 +36,17 @@ fn params(model: &ModelSpec) -> Params {
         .collect()
 }
 
+/// The encoder's view of `p`.
+fn layer_params(p: &Params) -> Vec<LayerParams<'_>> {
+    p.iter()
+        .map(|(w, b)| LayerParams { weight: w, bias: b })
+        .collect()
+}
+
 fn file(arch: Arch, encoding: Encoding) -> (Vec<u8>, Params) {
     let (model, obs) = small_model(arch);
     let p = params(&model);
-    let layers: Vec<LayerParams<'_>> = p
-        .iter()
-        .map(|(w, b)| LayerParams { weight: w, bias: b })
-        .collect();
+    let layers = layer_params(&p);
     (encode(&model, &obs, encoding, &layers).unwrap(), p)
 }
 
@@ -77,10 +81,7 @@ fn crafted<'x>(edit: impl FnOnce(&mut Header, &mut Vec<Tensor<'x>>)) -> Result<(
 fn each_memory_is_written_in_the_oldest_format_that_holds_it() {
     let (model, obs) = small_model(Arch::Itd3);
     let p = params(&model);
-    let layers: Vec<LayerParams<'_>> = p
-        .iter()
-        .map(|(w, b)| LayerParams { weight: w, bias: b })
-        .collect();
+    let layers = layer_params(&p);
     let plain = encode(&model, &obs, Encoding::F32, &layers).unwrap();
     assert_eq!(plain[4..6], MEMORYLESS_FORMAT_VERSION.to_le_bytes());
     // the memoryless header is the second format's, field for field
@@ -95,10 +96,7 @@ fn each_memory_is_written_in_the_oldest_format_that_holds_it() {
     };
     let model = ModelSpec::new(Arch::Itd3, Preset::Compact, obs.obs_dim());
     let p = params(&model);
-    let layers: Vec<LayerParams<'_>> = p
-        .iter()
-        .map(|(w, b)| LayerParams { weight: w, bias: b })
-        .collect();
+    let layers = layer_params(&p);
     for encoding in [Encoding::F32, Encoding::Int8] {
         let with = encode(&model, &obs, encoding, &layers).unwrap();
         assert_eq!(with[4..6], OBSERVATION_MEMORY_FORMAT_VERSION.to_le_bytes());
@@ -118,10 +116,7 @@ fn each_memory_is_written_in_the_oldest_format_that_holds_it() {
         ..model
     };
     let p = params(&model);
-    let layers: Vec<LayerParams<'_>> = p
-        .iter()
-        .map(|(w, b)| LayerParams { weight: w, bias: b })
-        .collect();
+    let layers = layer_params(&p);
     for encoding in [Encoding::F32, Encoding::Int8] {
         let with = encode(&model, &obs, encoding, &layers).unwrap();
         assert_eq!(with[4..6], FORMAT_VERSION.to_le_bytes());

@@ -200,12 +200,11 @@ fn join(
         .copy_from_slice(&stored[obs * rows..][..privileged * rows]);
 }
 
-/// Joins one observation (`[o, privileged]`) with the memory `h` into `out`.
+/// Joins one observation (`[o, privileged]`) with the memory `h` into `out`: [`join`] of one
+/// row, whose column-major layout is the row itself.
 pub fn join_one(stored: &[f32], h: &[f32], obs: usize, out: &mut [f32]) {
-    let units = h.len();
-    out[..obs].copy_from_slice(&stored[..obs]);
-    out[obs..obs + units].copy_from_slice(h);
-    out[obs + units..].copy_from_slice(&stored[obs..]);
+    let privileged = stored.len() - obs;
+    join(stored, out, 1, obs, privileged, h.len(), |j, _| h[j]);
 }
 
 #[cfg(test)]

@@ -81,12 +81,17 @@ pub struct Td3Config {
     pub recurrent_block: usize,
 }
 
+/// The default of [`Td3Config::recurrent_burn_in`] (and of `train --recurrent-burn-in`).
+pub const DEFAULT_RECURRENT_BURN_IN: usize = 64;
+/// The default of [`Td3Config::recurrent_block`] (and of `train --recurrent-block`).
+pub const DEFAULT_RECURRENT_BLOCK: usize = 16;
+
 fn default_recurrent_burn_in() -> usize {
-    64
+    DEFAULT_RECURRENT_BURN_IN
 }
 
 fn default_recurrent_block() -> usize {
-    16
+    DEFAULT_RECURRENT_BLOCK
 }
 
 /// Spread of the action search's candidates drawn around `π(s)`.
