@@ -327,11 +327,9 @@ mod tests {
             assert_eq!(a, p.act(&obs));
             // a memory's two layers first (its step), then the rest in file order
             let count = model.layer_count();
-            let first = if model.recurrent > 0 { count - 2 } else { 0 };
             let order: Vec<usize> = seen.iter().map(|(i, _)| *i).collect();
-            let want: Vec<usize> = (first..count).chain(0..first.max(count - first)).collect();
-            let want = if model.recurrent > 0 {
-                want
+            let want: Vec<usize> = if model.recurrent > 0 {
+                (count - 2..count).chain(0..count - 2).collect()
             } else {
                 (0..count).collect()
             };
