@@ -200,8 +200,8 @@ fn join(
         .copy_from_slice(&stored[obs * rows..][..privileged * rows]);
 }
 
-/// Joins one observation (`[o, privileged]`) with the memory `h` into `out`: [`join`] of one
-/// row, whose column-major layout is the row itself.
+/// Joins one observation (`[o, privileged]`) with the memory `h` into `out`: the private `join` of
+/// one row, whose column-major layout is the row itself.
 pub fn join_one(stored: &[f32], h: &[f32], obs: usize, out: &mut [f32]) {
     let privileged = stored.len() - obs;
     join(stored, out, 1, obs, privileged, h.len(), |j, _| h[j]);
