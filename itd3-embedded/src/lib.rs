@@ -51,7 +51,7 @@
 //! - Code: the whole golden-vector firmware (runtime, semihosting, formatting, startup) is
 //!   40,608 bytes of `.text`; the no-panic firmware (load + `act` only) is 20,572 bytes.
 //! - RAM: `Policy` for ITD3 compact is 2,524 bytes (on the stack; `.data` 0, `.bss` 8), and a
-//!   serving [`serve::Server`] 6,956 bytes; the golden firmware prints both
+//!   serving [`serve::Server`] 7,876 bytes; the golden firmware prints both
 //!   (`cargo run --release --bin golden`).
 //! - Instructions per `act`, ITD3 compact (`itd3-firmware/count-instructions.sh`): 280,486
 //!   with f32 weights, 433,965 with int8. The f32 inner loop is two `vldr` and one `vmla` per
@@ -64,9 +64,10 @@
 //!
 //! [`serve::Server`] is the controller's side of `itd3_core::wire`: feed it the bytes a UART
 //! receives and it hands back the reply frame, with the policy's action or a typed error for a
-//! bad frame. Its RAM is fixed by its type: 6,956 bytes for ITD3 compact (a 4,167-byte frame
-//! buffer, the reply scratch, the policy); a decoded message (4,136 bytes) lives on the stack
-//! while a frame is handled. The `hil` firmwares (`itd3-firmware`, `boards/nrf52840-dk`) are a
+//! bad frame. Its RAM is fixed by its type: 7,876 bytes for ITD3 compact (a 4,696-byte frame
+//! buffer, the reply scratch, the policy); a decoded message (4,656 bytes) lives on the stack
+//! while a frame is handled. A learned memory's state comes with each request and goes back
+//! with each action, so the board keeps nothing between requests. The `hil` firmwares (`itd3-firmware`, `boards/nrf52840-dk`) are a
 //! UART driver around it, and they link only if the serving loop cannot panic.
 //!
 //! ## Kernels and host speed

@@ -151,6 +151,24 @@ impl<'a, const N: usize> Policy<'a, N> {
         }
     }
 
+    /// Sets the learned memory's state, as a host that keeps it between calls does (the wire
+    /// protocol's requests carry it). Returns `false` and changes nothing unless `state` has
+    /// the memory's width (`ModelSpec::recurrent`; empty without a memory) and is finite.
+    pub fn set_memory_state(&mut self, state: &[f32]) -> bool {
+        let (at, n, r) = (
+            obs_offset(&self.model),
+            self.model.obs_dim,
+            self.model.recurrent,
+        );
+        match self.scratch.get_mut(at + n..at + n + r) {
+            Some(slot) if state.len() == r && state.iter().all(|v| v.is_finite()) => {
+                slot.copy_from_slice(state);
+                true
+            }
+            _ => false,
+        }
+    }
+
     /// The learned memory's state (empty without one).
     pub fn memory_state(&self) -> &[f32] {
         let (at, n, r) = (
@@ -370,6 +388,39 @@ mod tests {
         assert_eq!(p.act(&obs), first, "a reset starts the episode afresh");
         let plain = Policy::<'static, { scratch_floats(&MODEL) }>::new(file(&MODEL, 1.0)).unwrap();
         assert!(plain.memory_state().is_empty());
+    }
+
+    /// A state set from outside (a host that keeps it) acts as the state the policy reached
+    /// itself; a state of another width or not finite is refused and changes nothing.
+    #[test]
+    fn a_memory_state_set_from_outside_resumes_the_episode() {
+        let bytes = file(&MEMORY, 1.0);
+        let mut p = Policy::<'static, { scratch_floats(&MEMORY) }>::new(bytes).unwrap();
+        let obs: Vec<f32> = (0..29).map(|i| (i as f32 * 0.23).sin()).collect();
+        for _ in 0..3 {
+            p.act(&obs);
+        }
+        let kept = p.memory_state().to_vec();
+        let next = p.act(&obs);
+        let mut q = Policy::<'static, { scratch_floats(&MEMORY) }>::new(bytes).unwrap();
+        assert!(q.set_memory_state(&kept));
+        assert_eq!(q.act(&obs), next, "the same action, bit for bit");
+        assert_eq!(q.memory_state(), p.memory_state());
+        let before = q.memory_state().to_vec();
+        assert!(!q.set_memory_state(&kept[..5]), "too narrow");
+        assert!(!q.set_memory_state(&[0.0; 7]), "too wide");
+        let mut nan = kept.clone();
+        nan[2] = f32::NAN;
+        assert!(!q.set_memory_state(&nan), "not finite");
+        assert_eq!(
+            q.memory_state(),
+            &before[..],
+            "a refused state changes nothing"
+        );
+        let mut plain =
+            Policy::<'static, { scratch_floats(&MODEL) }>::new(file(&MODEL, 1.0)).unwrap();
+        assert!(plain.set_memory_state(&[]), "no memory: the empty state");
+        assert!(!plain.set_memory_state(&[0.0]));
     }
 
     #[test]

@@ -18,7 +18,7 @@
 use itd3_core::geometry::RobotFrameVector;
 use itd3_core::weights::crc32;
 use itd3_core::wire::{
-    encode_frame, BoardInfo, ErrorCode, FrameError, FrameReader, Message, MAX_FRAME,
+    encode_frame, BoardInfo, ErrorCode, FrameError, FrameReader, MemoryState, Message, MAX_FRAME,
     MAX_REPLY_FRAME, MAX_REPLY_PAYLOAD, MAX_SCAN_BEAMS, PROTOCOL_VERSION,
 };
 use itd3_core::LidarScan;
@@ -90,7 +90,7 @@ pub fn serve_cortex_m<const N: usize>(
 
 /// The serving state: the policy (or why its weight file was refused), the frame being
 /// received and the session's next sequence number. RAM: `size_of::<Server<N>>()`, about
-/// 4.3 KB plus the policy's scratch; decoding a frame takes about 4.2 KB of stack more.
+/// 5.3 KB plus the policy's scratch; decoding a frame takes about 4.7 KB of stack more.
 pub struct Server<'a, const N: usize> {
     policy: Result<Policy<'a, N>, Error>,
     info: Option<BoardInfo>,
@@ -195,9 +195,9 @@ impl<'a, const N: usize> Server<'a, N> {
             info.cycle_counter = clock.now().is_some();
             return Message::Board(info);
         }
-        if !matches!(msg, Message::Observation { .. } | Message::Scan { .. }) {
+        let (Message::Observation { memory, .. } | Message::Scan { memory, .. }) = msg else {
             return error(ErrorCode::Unexpected, 0);
-        }
+        };
         let Some(expected) = self.expected else {
             return error(ErrorCode::NoSession, 0);
         };
@@ -208,9 +208,13 @@ impl<'a, const N: usize> Server<'a, N> {
         let Ok(policy) = self.policy.as_mut() else {
             return error(ErrorCode::NoPolicy, 0);
         };
+        // the host keeps the memory's state: the request's state in, the next one out
+        if !policy.set_memory_state(memory) {
+            return error(ErrorCode::WrongMemory, policy.model().recurrent as u32);
+        }
         let start = clock.now();
         let action = match msg {
-            Message::Observation { obs } => {
+            Message::Observation { obs, .. } => {
                 let n = policy.model().obs_dim;
                 if obs.len() != n {
                     return error(ErrorCode::WrongLength, n as u32);
@@ -223,6 +227,7 @@ impl<'a, const N: usize> Server<'a, N> {
                 angle_increment,
                 goal_in_robot,
                 history,
+                ..
             } => {
                 let scan = LidarScan {
                     ranges,
@@ -238,10 +243,13 @@ impl<'a, const N: usize> Server<'a, N> {
             (Some(a), Some(b)) => Some(b.wrapping_sub(a)),
             _ => None,
         };
+        // set_memory_state took the state, so it fits the protocol's bound
+        let memory = MemoryState::from_slice(policy.memory_state()).unwrap_or_default();
         Message::Action {
             normalized: action.normalized,
             velocity: [action.velocity.linear, action.velocity.angular],
             cycles,
+            memory,
         }
     }
 }

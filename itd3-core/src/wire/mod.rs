@@ -14,7 +14,10 @@
 //! its specs and the CRC of the weight file it carries, so the host can refuse a board that
 //! runs other weights before it drives anything. Then every [`Message::Observation`] or
 //! [`Message::Scan`] is answered by one [`Message::Action`] with the same sequence number, and
-//! sequence numbers go up by one per request. Anything else gets a [`Message::Error`]: a
+//! sequence numbers go up by one per request. The host keeps all of an episode's state (the
+//! observation history, a learned memory's state) and sends it with each request; the
+//! controller returns the memory's next state with the action, so a request sent twice is
+//! answered twice the same way. Anything else gets a [`Message::Error`]: a
 //! malformed, truncated, oversized or out-of-order frame never goes unanswered and never
 //! stops the controller.
 
@@ -28,25 +31,32 @@ use serde::{Deserialize, Serialize};
 use crate::weights::crc32;
 use crate::{Encoding, History, ModelSpec, ObsSpec};
 
-/// Version of this protocol, exchanged in [`Message::Hello`] and [`BoardInfo`]: 3 since the
-/// model spec in [`BoardInfo`] carries a learned memory's width (`ModelSpec::recurrent`), 2
-/// since [`Message::Scan`] carries the history.
-pub const PROTOCOL_VERSION: u16 = 3;
+/// Version of this protocol, exchanged in [`Message::Hello`] and [`BoardInfo`]: 4 since
+/// requests and actions carry a learned memory's state, 3 since the model spec in
+/// [`BoardInfo`] carries that memory's width (`ModelSpec::recurrent`), 2 since
+/// [`Message::Scan`] carries the history.
+pub const PROTOCOL_VERSION: u16 = 4;
 /// Most raw LiDAR returns one [`Message::Scan`] carries (e.g. a 0.5° LiDAR: 720; 1024 leaves
 /// room for 0.36° ones).
 pub const MAX_SCAN_BEAMS: usize = 1024;
 /// Most floats one [`Message::Observation`] carries.
 pub const MAX_OBS_FLOATS: usize = 256;
+/// Widest learned memory (`ModelSpec::recurrent`) whose state a request and an action carry;
+/// a wider model cannot be served.
+pub const MAX_MEMORY_FLOATS: usize = 128;
 /// Sequence number of an error reply to a frame whose own number could not be read.
 pub const NO_SEQ: u32 = u32::MAX;
 /// Bytes of the CRC at the end of a decoded frame.
 pub const CRC_LEN: usize = 4;
 /// Longest decoded frame (postcard bytes + CRC) of any message: a full [`Message::Scan`].
-pub const MAX_PAYLOAD: usize = 5 + 1 + 3 + 4 * MAX_SCAN_BEAMS + 4 * 9 + 1 + CRC_LEN + 16;
+pub const MAX_PAYLOAD: usize =
+    5 + 1 + 3 + 4 * MAX_SCAN_BEAMS + 4 * 9 + 1 + 2 + 4 * MAX_MEMORY_FLOATS + CRC_LEN + 16;
 /// Longest encoded frame on the line, delimiter included.
 pub const MAX_FRAME: usize = max_encoded_len(MAX_PAYLOAD) + 1;
-/// Longest decoded frame of a controller's reply ([`Message::Board`] is the longest).
-pub const MAX_REPLY_PAYLOAD: usize = 160;
+/// Longest decoded frame of a controller's reply: a [`Message::Action`] with a full memory
+/// state (sequence number, tag, action, velocity, cycles, state, CRC; [`Message::Board`] is
+/// shorter).
+pub const MAX_REPLY_PAYLOAD: usize = 5 + 1 + 8 + 8 + 5 + 2 + 4 * MAX_MEMORY_FLOATS + CRC_LEN + 16;
 /// Longest encoded reply frame, delimiter included.
 pub const MAX_REPLY_FRAME: usize = max_encoded_len(MAX_REPLY_PAYLOAD) + 1;
 
@@ -54,6 +64,8 @@ pub const MAX_REPLY_FRAME: usize = max_encoded_len(MAX_REPLY_PAYLOAD) + 1;
 pub type ObsFloats = Vec<f32, MAX_OBS_FLOATS>;
 /// The returns of a [`Message::Scan`].
 pub type ScanRanges = Vec<f32, MAX_SCAN_BEAMS>;
+/// A learned memory's state, as requests and actions carry it (empty for a model without one).
+pub type MemoryState = Vec<f32, MAX_MEMORY_FLOATS>;
 
 /// One message; the host sends the first three, the controller the last three.
 // A fixed-size value (4 KB, the scan's returns inline): without an allocator there is nothing
@@ -70,6 +82,10 @@ pub enum Message {
     Observation {
         /// Exactly the model's `obs_dim` floats.
         obs: ObsFloats,
+        /// The learned memory's state before this step: zeros at an episode's first step,
+        /// then the state the last [`Message::Action`] returned; exactly
+        /// `ModelSpec::recurrent` floats (none without a memory).
+        memory: MemoryState,
     },
     /// Host → controller: a raw LiDAR scan plus the goal and the history of earlier steps;
     /// the controller bins it itself (`Policy::act_from_sensors`), as on a robot whose LiDAR
@@ -86,6 +102,8 @@ pub enum Message {
         /// The previous action and the traces (`itd3_core::obs::History`), which the host
         /// keeps, so the controller holds no state between requests.
         history: History,
+        /// The learned memory's state before this step, as in [`Message::Observation`].
+        memory: MemoryState,
     },
     /// Controller → host: the answer to [`Message::Hello`].
     Board(BoardInfo),
@@ -97,6 +115,9 @@ pub enum Message {
         velocity: [f32; 2],
         /// CPU cycles the controller spent in `act`, where it has a cycle counter.
         cycles: Option<u32>,
+        /// The learned memory's state after this step, for the host to send with the next
+        /// request of the episode (empty without a memory).
+        memory: MemoryState,
     },
     /// Either way: the frame with this sequence number (or [`NO_SEQ`]) was refused.
     Error {
@@ -154,6 +175,9 @@ pub enum ErrorCode {
     WrongProtocol,
     /// The controller's weight file was refused at start-up; it cannot act.
     NoPolicy,
+    /// The memory state does not have the model's width, or is not finite; `detail` is the
+    /// width.
+    WrongMemory,
 }
 
 impl ErrorCode {
@@ -171,6 +195,7 @@ impl ErrorCode {
             ErrorCode::WrongLength => "observation of the wrong length",
             ErrorCode::WrongProtocol => "another protocol version",
             ErrorCode::NoPolicy => "the controller's weight file was refused at start-up",
+            ErrorCode::WrongMemory => "memory state of the wrong width, or not finite",
         }
     }
 }

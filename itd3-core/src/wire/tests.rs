@@ -46,6 +46,23 @@ fn full_scan() -> Message {
             h.record(&traced(), nalgebra::Vector2::new(3.0, 4.0), [1.0, -1.0]);
             h
         },
+        memory: full_memory(),
+    }
+}
+
+/// A learned memory's state as wide as the protocol carries.
+fn full_memory() -> MemoryState {
+    (0..MAX_MEMORY_FLOATS)
+        .map(|i| -0.5 + i as f32 / 97.0)
+        .collect()
+}
+
+fn full_action() -> Message {
+    Message::Action {
+        normalized: [0.5, -0.25],
+        velocity: [0.4, -0.5],
+        cycles: Some(u32::MAX),
+        memory: full_memory(),
     }
 }
 
@@ -56,6 +73,7 @@ fn examples() -> Vec<Message> {
         },
         Message::Observation {
             obs: (0..29).map(|i| i as f32 / 29.0).collect(),
+            memory: (0..32).map(|i| i as f32 / 32.0).collect(),
         },
         full_scan(),
         Message::Board(board()),
@@ -63,7 +81,9 @@ fn examples() -> Vec<Message> {
             normalized: [0.5, -0.25],
             velocity: [0.4, -0.5],
             cycles: Some(123_456),
+            memory: MemoryState::new(),
         },
+        full_action(),
         Message::Error {
             code: ErrorCode::OutOfOrder,
             detail: 7,
@@ -74,7 +94,7 @@ fn examples() -> Vec<Message> {
 #[test]
 fn every_message_round_trips_and_fits_its_bound() {
     for (k, msg) in examples().into_iter().enumerate() {
-        let seq = [0, 1, 300, u32::MAX - 1, 9, 10][k];
+        let seq = [0, 1, 300, u32::MAX - 1, 9, 10, 11][k];
         let bytes = frame(seq, &msg);
         assert_eq!(bytes.last(), Some(&0));
         assert!(!bytes[..bytes.len() - 1].contains(&0));
@@ -97,6 +117,18 @@ fn a_full_scan_is_the_longest_frame() {
     let n = frame(u32::MAX - 1, &full_scan()).len();
     assert!(n <= MAX_FRAME, "{n} > {MAX_FRAME}");
     assert!(MAX_FRAME - n < 64, "the bound is loose: {n} of {MAX_FRAME}");
+}
+
+#[test]
+fn an_action_with_a_full_memory_is_the_longest_reply() {
+    let n = frame(u32::MAX - 1, &full_action()).len();
+    assert!(n <= MAX_REPLY_FRAME, "{n} > {MAX_REPLY_FRAME}");
+    assert!(
+        MAX_REPLY_FRAME - n < 64,
+        "the bound is loose: {n} of {MAX_REPLY_FRAME}"
+    );
+    let board = frame(u32::MAX - 1, &Message::Board(board())).len();
+    assert!(board < n, "the board's report ({board} bytes) is longer");
 }
 
 #[test]
@@ -246,6 +278,7 @@ fn every_error_code_has_a_description() {
         ErrorCode::WrongLength,
         ErrorCode::WrongProtocol,
         ErrorCode::NoPolicy,
+        ErrorCode::WrongMemory,
     ] {
         assert!(!c.describe().is_empty());
     }
@@ -262,7 +295,7 @@ proptest! {
 
     #[test]
     fn observations_round_trip(values in proptest::collection::vec(-1e6f32..1e6, 0..MAX_OBS_FLOATS), seq in any::<u32>()) {
-        let msg = Message::Observation { obs: values.iter().copied().collect() };
+        let msg = Message::Observation { obs: values.iter().copied().collect(), memory: MemoryState::new() };
         let got = read_all(&frame(seq, &msg));
         prop_assert_eq!(got, vec![Ok((seq, msg))]);
     }

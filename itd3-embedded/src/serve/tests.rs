@@ -1,7 +1,7 @@
 use super::*;
 use itd3_core::wire::{
-    cobs_decode_in_place, cobs_encode, decode_payload, frame_to_vec, max_encoded_len, ObsFloats,
-    ScanRanges, NO_SEQ,
+    cobs_decode_in_place, cobs_encode, decode_payload, frame_to_vec, max_encoded_len, MemoryState,
+    ObsFloats, ScanRanges, NO_SEQ,
 };
 use itd3_core::{Arch, History, ModelSpec, ObsSpec, Preset};
 
@@ -71,6 +71,14 @@ fn obs(k: usize) -> ObsFloats {
         .collect()
 }
 
+/// An observation request for a model without a learned memory.
+fn observation(obs: ObsFloats) -> Message {
+    Message::Observation {
+        obs,
+        memory: MemoryState::new(),
+    }
+}
+
 fn error(code: ErrorCode, detail: u32) -> Message {
     Message::Error { code, detail }
 }
@@ -98,13 +106,14 @@ fn observations_and_scans_give_the_runtimes_actions_bit_for_bit() {
     send(&mut s, 0, &hello());
     for k in 0..20u32 {
         let o = obs(k as usize);
-        let (seq, reply) = send(&mut s, 2 * k + 1, &Message::Observation { obs: o.clone() });
+        let (seq, reply) = send(&mut s, 2 * k + 1, &observation(o.clone()));
         assert_eq!(seq, 2 * k + 1);
         let want = reference.act(&o);
         let Message::Action {
             normalized,
             velocity,
             cycles,
+            memory,
         } = reply
         else {
             panic!("{reply:?}")
@@ -115,6 +124,7 @@ fn observations_and_scans_give_the_runtimes_actions_bit_for_bit() {
         );
         assert_eq!(velocity, [want.velocity.linear, want.velocity.angular]);
         assert_eq!(cycles, Some(100), "the count wraps around u32::MAX");
+        assert!(memory.is_empty(), "no learned memory, no state");
 
         // a 360-return scan starting behind the robot, binned by the controller
         let ranges: ScanRanges = (0..360)
@@ -137,6 +147,7 @@ fn observations_and_scans_give_the_runtimes_actions_bit_for_bit() {
             angle_increment: scan.angle_increment,
             goal_in_robot: goal,
             history: prev,
+            memory: MemoryState::new(),
         };
         let (_, reply) = send(&mut s, 2 * k + 2, &msg);
         let Message::Action { normalized, .. } = reply else {
@@ -152,7 +163,7 @@ fn observations_and_scans_give_the_runtimes_actions_bit_for_bit() {
 #[test]
 fn requests_out_of_session_or_order_get_error_frames() {
     let mut s = TestServer::new(F32);
-    let o = Message::Observation { obs: obs(0) };
+    let o = observation(obs(0));
     assert_eq!(send(&mut s, 0, &o), (0, error(ErrorCode::NoSession, 0)));
     assert_eq!(
         send(&mut s, 5, &Message::Hello { protocol: 99 }),
@@ -175,9 +186,7 @@ fn requests_out_of_session_or_order_get_error_frames() {
 fn wrong_lengths_and_replies_sent_to_the_board_are_refused() {
     let mut s = TestServer::new(F32);
     send(&mut s, 0, &hello());
-    let short = Message::Observation {
-        obs: obs(0).into_iter().take(28).collect(),
-    };
+    let short = observation(obs(0).into_iter().take(28).collect());
     assert_eq!(
         send(&mut s, 1, &short),
         (1, error(ErrorCode::WrongLength, 29))
@@ -186,6 +195,7 @@ fn wrong_lengths_and_replies_sent_to_the_board_are_refused() {
         normalized: [0.0; 2],
         velocity: [0.0; 2],
         cycles: None,
+        memory: MemoryState::new(),
     };
     assert_eq!(
         send(&mut s, 2, &action),
@@ -196,8 +206,89 @@ fn wrong_lengths_and_replies_sent_to_the_board_are_refused() {
         (3, error(ErrorCode::Unexpected, 0))
     );
     // the wrong-length request was in order, so the numbering went on past it
-    let o = Message::Observation { obs: obs(1) };
+    let o = observation(obs(1));
     assert!(matches!(send(&mut s, 2, &o).1, Message::Action { .. }));
+}
+
+/// ITD3 compact with a learned memory of 6 features (synthetic weights).
+const MEMORY: ModelSpec = ModelSpec {
+    recurrent: 6,
+    ..MODEL
+};
+
+/// The board holds no state between requests: each carries the memory's state and each
+/// action returns the next one, the runtime's own step by step; a request sent twice is
+/// answered the same; a state of the wrong width or not finite is refused.
+#[test]
+fn a_learned_memory_is_carried_by_the_host() {
+    let bytes =
+        itd3_core::weights::synthetic(&MEMORY, &ObsSpec::DEFAULT, itd3_core::Encoding::F32, 3, 1.0)
+            .unwrap();
+    let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+    let mut s = Server::<'static, { scratch_floats(&MEMORY) }>::new(bytes);
+    let mut reference = Policy::<'static, { scratch_floats(&MEMORY) }>::new(bytes).unwrap();
+    let mut send = |seq: u32, msg: &Message| {
+        let mut reply = [0u8; MAX_REPLY_FRAME];
+        let f = frame(seq, msg);
+        let n = f
+            .iter()
+            .map(|&b| s.push(b, &mut NoCycleCounter, &mut reply))
+            .sum::<usize>();
+        decode_reply(&reply[..n]).1
+    };
+    send(0, &hello());
+    let mut state = MemoryState::from_slice(&[0.0; 6]).unwrap();
+    let mut states = Vec::new();
+    for k in 0..6u32 {
+        let request = Message::Observation {
+            obs: obs(k as usize),
+            memory: state.clone(),
+        };
+        let reply = send(k + 1, &request);
+        let want = reference.act(&obs(k as usize));
+        let Message::Action {
+            normalized, memory, ..
+        } = reply
+        else {
+            panic!("{reply:?}")
+        };
+        assert_eq!(
+            normalized.map(f32::to_bits),
+            want.normalized.map(f32::to_bits)
+        );
+        assert_eq!(&memory[..], reference.memory_state(), "step {k}");
+        assert!(memory.iter().any(|&v| v != 0.0));
+        states.push((request, memory.clone()));
+        state = memory;
+    }
+    // a request sent again (its reply lost) after a new hello: the same answer
+    send(7, &hello());
+    let (request, after) = &states[2];
+    let Message::Action { memory, .. } = send(8, request) else {
+        panic!()
+    };
+    assert_eq!(&memory, after);
+    let narrow = Message::Observation {
+        obs: obs(0),
+        memory: MemoryState::new(),
+    };
+    assert_eq!(send(9, &narrow), error(ErrorCode::WrongMemory, 6));
+    let nan = Message::Observation {
+        obs: obs(0),
+        memory: MemoryState::from_slice(&[f32::NAN; 6]).unwrap(),
+    };
+    assert_eq!(send(10, &nan), error(ErrorCode::WrongMemory, 6));
+    // and a memoryless board refuses a state
+    let mut plain = TestServer::new(F32);
+    send_bytes(&mut plain, &frame(0, &hello()));
+    let with_state = Message::Observation {
+        obs: obs(0),
+        memory: MemoryState::from_slice(&[0.0; 6]).unwrap(),
+    };
+    assert_eq!(
+        send_bytes(&mut plain, &frame(1, &with_state)),
+        vec![(1, error(ErrorCode::WrongMemory, 0))]
+    );
 }
 
 #[test]
@@ -258,7 +349,7 @@ fn a_refused_weight_file_answers_no_policy() {
         send(&mut s, 0, &hello()),
         (0, error(ErrorCode::NoPolicy, 0))
     );
-    let o = Message::Observation { obs: obs(0) };
+    let o = observation(obs(0));
     assert_eq!(send(&mut s, 1, &o), (1, error(ErrorCode::NoSession, 0)));
 }
 
@@ -273,7 +364,7 @@ fn without_a_cycle_counter_replies_carry_none() {
             ..
         })
     ));
-    let o = Message::Observation { obs: obs(2) };
+    let o = observation(obs(2));
     let action = send_bytes_with(&mut s, &frame(1, &o), &mut NoCycleCounter);
     assert!(matches!(action[0].1, Message::Action { cycles: None, .. }));
 }

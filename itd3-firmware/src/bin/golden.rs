@@ -80,12 +80,13 @@ fn run() -> bool {
         }
     }
     hprintln!(
-        "itd3 compact int8: {} golden vectors, max |action difference| {:e}, weights {} bytes in flash, policy {} bytes in RAM (a serving Server {} bytes)",
+        "itd3 compact int8: {} golden vectors, max |action difference| {:e}, weights {} bytes in flash, policy {} bytes in RAM (a serving Server {} bytes, a decoded wire Message {} bytes)",
         count,
         worst,
         WEIGHTS.len(),
         core::mem::size_of_val(&policy),
-        core::mem::size_of::<Server<'static, { scratch_floats(&MODEL) }>>()
+        core::mem::size_of::<Server<'static, { scratch_floats(&MODEL) }>>(),
+        core::mem::size_of::<itd3_embedded::itd3_core::wire::Message>()
     );
     worst <= TOLERANCE
 }

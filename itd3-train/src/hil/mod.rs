@@ -5,6 +5,8 @@
 //!
 //! Each step is also computed by the host's runtime on the same input, so a run reports how
 //! many actions differ from the host's, bit for bit (none, on a correct toolchain and board).
+//! The host keeps the episode's state: the observation history, and a learned memory's state,
+//! which it sends with every request and takes back from every action.
 
 pub mod qemu;
 
@@ -14,8 +16,8 @@ use std::time::{Duration, Instant};
 
 use itd3_core::weights::crc32;
 use itd3_core::wire::{
-    encode_frame, BoardInfo, ErrorCode, FrameReader, Message, ObsFloats, ScanRanges, MAX_FRAME,
-    MAX_PAYLOAD, MAX_SCAN_BEAMS, PROTOCOL_VERSION,
+    encode_frame, BoardInfo, ErrorCode, FrameReader, MemoryState, Message, ObsFloats, ScanRanges,
+    MAX_FRAME, MAX_MEMORY_FLOATS, MAX_PAYLOAD, MAX_SCAN_BEAMS, PROTOCOL_VERSION,
 };
 use serde::Serialize;
 
@@ -143,10 +145,13 @@ pub struct Resync {
 }
 
 /// One action of the board and what it cost.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct BoardAction {
     /// The normalised action.
     pub normalized: [f32; 2],
+    /// The learned memory's state after this step, to send with the episode's next request
+    /// (empty without a memory).
+    pub memory: MemoryState,
     /// Cycles the board spent in `act`, if it counts them.
     pub cycles: Option<u32>,
     /// From the request's first byte written to the reply's last byte read, any
@@ -285,24 +290,32 @@ impl<L: Link> Board<L> {
         Ok(())
     }
 
-    /// The action for a binned observation.
-    pub fn act_observation(&mut self, obs: &[f32]) -> Result<BoardAction, HilError> {
+    /// The action for a binned observation, given the learned memory's state before this
+    /// step (zeros at an episode's first, then the last action's; empty without a memory).
+    pub fn act_observation(
+        &mut self,
+        obs: &[f32],
+        memory: &[f32],
+    ) -> Result<BoardAction, HilError> {
         let obs: ObsFloats = ObsFloats::from_slice(obs).map_err(|_| {
             HilError::Setup(format!(
                 "an observation of {} floats is too long",
                 obs.len()
             ))
         })?;
-        self.action(&Message::Observation { obs })
+        let memory = memory_state(memory)?;
+        self.action(&Message::Observation { obs, memory })
     }
 
-    /// The action for a raw scan, the goal in the robot frame and the history of earlier
-    /// steps (which the host keeps): the board bins the scan itself.
+    /// The action for a raw scan, the goal in the robot frame, the history of earlier steps
+    /// and the learned memory's state (both of which the host keeps, as in
+    /// [`Self::act_observation`]): the board bins the scan itself.
     pub fn act_scan(
         &mut self,
         scan: &itd3_core::LidarScan<'_>,
         goal_in_robot: [f32; 2],
         history: &itd3_core::History,
+        memory: &[f32],
     ) -> Result<BoardAction, HilError> {
         let ranges = ScanRanges::from_slice(scan.ranges).map_err(|_| {
             HilError::Setup(format!(
@@ -316,6 +329,7 @@ impl<L: Link> Board<L> {
             angle_increment: scan.angle_increment,
             goal_in_robot,
             history: *history,
+            memory: memory_state(memory)?,
         })
     }
 
@@ -323,9 +337,13 @@ impl<L: Link> Board<L> {
         let (reply, round_trip) = self.request(msg)?;
         match reply {
             Message::Action {
-                normalized, cycles, ..
+                normalized,
+                cycles,
+                memory,
+                ..
             } => Ok(BoardAction {
                 normalized,
+                memory,
                 cycles,
                 round_trip,
             }),
@@ -335,6 +353,16 @@ impl<L: Link> Board<L> {
             }),
         }
     }
+}
+
+/// A learned memory's state as the protocol carries it.
+fn memory_state(memory: &[f32]) -> Result<MemoryState, HilError> {
+    MemoryState::from_slice(memory).map_err(|_| {
+        HilError::Setup(format!(
+            "a learned memory of {} features is wider than the protocol's {MAX_MEMORY_FLOATS}",
+            memory.len()
+        ))
+    })
 }
 
 impl<L: Link> Line<L> {
@@ -501,7 +529,8 @@ pub struct HilReport {
     pub eval: EvalReport,
     /// Steps driven by the board.
     pub steps: usize,
-    /// Steps whose action differed from the host runtime's in any bit.
+    /// Steps whose action, or learned memory's next state, differed from the host runtime's
+    /// in any bit.
     pub mismatches: usize,
     /// Round trip per step (µs).
     pub round_trip_us: Option<Spread>,
@@ -526,10 +555,10 @@ pub fn run_episodes<L: Link>(
         .map_err(|e| HilError::Setup(e.to_string()))?
         .header
         .model;
-    if model.recurrent > 0 {
-        // the board would carry the cell's state from one episode into the next
+    if model.recurrent > MAX_MEMORY_FLOATS {
         return Err(HilError::Setup(format!(
-            "the policy has a learned memory ({} features), which the wire protocol cannot              reset on the board yet",
+            "the policy's learned memory has {} features; the wire protocol carries at most \
+             {MAX_MEMORY_FLOATS}",
             model.recurrent
         )));
     }
@@ -545,18 +574,32 @@ pub fn run_episodes<L: Link>(
         RuntimePolicy::load(weights, env.obs_spec()).map_err(|e| HilError::Setup(e.to_string()))?;
     let (mut round_trips, mut cycles, mut mismatches) = (Vec::new(), Vec::new(), 0usize);
     let mut host_action = [0.0f32; 2];
-    let decide = |env: &NavWorld, obs: &[f32], action: &mut [f32]| {
+    // the learned memory's state, kept here between requests (empty without a memory)
+    let mut memory = vec![0.0f32; model.recurrent];
+    let decide = |env: &NavWorld, obs: &[f32], action: &mut [f32], step: usize| {
+        if step == 0 {
+            memory.fill(0.0);
+            host.reset();
+        }
         let got = match input {
-            Input::Observation => board.act_observation(obs)?,
+            Input::Observation => board.act_observation(obs, &memory)?,
             Input::Scan => {
                 let goal = env.pose().to_robot_frame(env.goal());
-                board.act_scan(&env.scan(), [goal.x, goal.y], env.history())?
+                board.act_scan(&env.scan(), [goal.x, goal.y], env.history(), &memory)?
             }
         };
         host.act(obs, &mut host_action);
-        if got.normalized.map(f32::to_bits) != host_action.map(f32::to_bits) {
+        let same_state = got.memory.len() == memory.len()
+            && got
+                .memory
+                .iter()
+                .zip(host.memory_state())
+                .all(|(a, b)| a.to_bits() == b.to_bits());
+        if got.normalized.map(f32::to_bits) != host_action.map(f32::to_bits) || !same_state {
             mismatches += 1;
         }
+        // the board's state, not the host's: what a robot with only the board would carry
+        memory.copy_from_slice(&got.memory);
         round_trips.push(got.round_trip.as_secs_f64() * 1e6);
         cycles.extend(got.cycles.map(f64::from));
         action[..2].copy_from_slice(&got.normalized);

@@ -108,10 +108,12 @@ fn a_board_with_other_weights_is_refused_before_driving() {
     assert!(matches!(e, Err(HilError::Mismatch(_))), "{e:?}");
 }
 
-/// A policy with a learned memory would keep state on the board between requests: refused
-/// before any episode, by name.
+/// A policy with a learned memory (format 4): the host keeps the cell's state, sends it with
+/// every request and takes the next one from every action, so the episodes are `eval`'s
+/// action for action, from scans and from observations, and a reply lost on the link (its
+/// request sent again after a resync) changes nothing.
 #[test]
-fn a_policy_with_a_learned_memory_is_refused_before_driving() {
+fn a_policy_with_a_learned_memory_is_driven_with_the_state_the_host_keeps() {
     let model = ModelSpec {
         recurrent: 8,
         ..ModelSpec::new(Arch::Itd3, Preset::Compact, ObsSpec::DEFAULT.obs_dim())
@@ -119,9 +121,46 @@ fn a_policy_with_a_learned_memory_is_refused_before_driving() {
     let weights =
         itd3_core::weights::synthetic(&model, &ObsSpec::DEFAULT, itd3_core::Encoding::F32, 3, 0.5)
             .unwrap();
+    let world = WorldConfig::default();
+    let want = evaluate_file(&weights, &world, 5, 7).unwrap();
+    for input in [Input::Scan, Input::Observation] {
+        let (link, thread) = board(weights.clone());
+        let mut b = Board::connect(link, TIMEOUT, None).unwrap();
+        assert_eq!(b.info().model, model);
+        let r = run_episodes(&mut b, &weights, &world, 5, 7, input).unwrap();
+        assert_eq!(r.eval, want, "{input:?}");
+        assert_eq!(r.mismatches, 0, "{input:?}");
+        assert!(r.steps > 5);
+        drop(b);
+        thread.join().unwrap();
+    }
+    let (link, thread) = board(weights.clone());
+    let limits = LinkLimits::new(Duration::from_millis(300));
+    let mut b = Board::connect(
+        Faulty::new(link, Fault::DropReply { frame: 7 }),
+        limits,
+        None,
+    )
+    .unwrap();
+    let r = run_episodes(&mut b, &weights, &world, 5, 7, Input::Observation).unwrap();
+    assert_eq!((r.eval, r.mismatches, r.resyncs.len()), (want, 0, 1));
+    drop(b);
+    thread.join().unwrap();
+}
+
+/// The state of a learned memory wider than the protocol carries cannot be kept by the host:
+/// refused before driving, by name.
+#[test]
+fn a_memory_wider_than_the_protocol_is_refused_before_driving() {
+    let model = ModelSpec {
+        recurrent: MAX_MEMORY_FLOATS + 1,
+        ..ModelSpec::new(Arch::Td3, Preset::Compact, ObsSpec::DEFAULT.obs_dim())
+    };
+    let weights =
+        itd3_core::weights::synthetic(&model, &ObsSpec::DEFAULT, itd3_core::Encoding::F32, 3, 0.5)
+            .unwrap();
     let (link, _thread) = board(weights.clone());
     let mut b = Board::connect(link, TIMEOUT, None).unwrap();
-    assert_eq!(b.info().model, model);
     let e = run_episodes(&mut b, &weights, &WorldConfig::default(), 5, 0, Input::Scan);
     assert!(
         matches!(&e, Err(HilError::Setup(m)) if m.contains("learned memory")),
@@ -163,7 +202,7 @@ fn a_board_that_hangs_up_is_an_error_not_a_hang() {
 fn error_frames_from_the_board_become_refusals() {
     let (link, _thread) = board(shipped("itd3-compact-f32.itd3"));
     let mut b = Board::connect(link, TIMEOUT, None).unwrap();
-    let e = b.act_observation(&[0.5; 28]).unwrap_err();
+    let e = b.act_observation(&[0.5; 28], &[]).unwrap_err();
     assert!(
         matches!(
             e,
@@ -176,7 +215,7 @@ fn error_frames_from_the_board_become_refusals() {
         "{e}"
     );
     // the session goes on
-    assert!(b.act_observation(&[0.5; 29]).is_ok());
+    assert!(b.act_observation(&[0.5; 29], &[]).is_ok());
 }
 
 #[test]

@@ -1,7 +1,6 @@
 //! Evaluation of a deterministic policy on a set of episodes (validation or held-out test;
 //! `crate::rl::seeds`).
 
-use std::cell::Cell;
 use std::convert::Infallible;
 
 use serde::{Deserialize, Serialize};
@@ -47,21 +46,13 @@ pub fn evaluate<E: Env>(
     set: EpisodeSet,
     on_step: impl FnMut(usize, &E, Outcome),
 ) -> EvalReport {
-    // a policy with a memory forgets the last episode before the next one's first action
-    let fresh = Cell::new(true);
-    let decide = |_: &E, obs: &[f32], action: &mut [f32]| {
-        if fresh.replace(false) {
+    let decide = |_: &E, obs: &[f32], action: &mut [f32], step: usize| {
+        // a policy with a memory forgets the last episode before the next one's first action
+        if step == 0 {
             policy.reset();
         }
         policy.act(obs, action);
         Ok::<(), Infallible>(())
-    };
-    let mut on_step = on_step;
-    let on_step = |k: usize, env: &E, outcome: Outcome| {
-        if outcome != Outcome::Running {
-            fresh.set(true);
-        }
-        on_step(k, env, outcome);
     };
     match try_evaluate(env, episodes, set, decide, on_step) {
         Ok(report) => report,
@@ -70,13 +61,14 @@ pub fn evaluate<E: Env>(
 }
 
 /// [`evaluate`] with a decision that may fail (a board in the loop that stops answering):
-/// `decide(env, obs, action)` writes the action for the observation, or stops the evaluation
-/// with its error.
+/// `decide(env, obs, action, step)` writes the action for the observation at `step` of the
+/// episode (0 at its first action, where a policy with a memory starts afresh), or stops the
+/// evaluation with its error.
 pub fn try_evaluate<E: Env, Err>(
     env: &mut E,
     episodes: usize,
     set: EpisodeSet,
-    mut decide: impl FnMut(&E, &[f32], &mut [f32]) -> Result<(), Err>,
+    mut decide: impl FnMut(&E, &[f32], &mut [f32], usize) -> Result<(), Err>,
     mut on_step: impl FnMut(usize, &E, Outcome),
 ) -> Result<EvalReport, Err> {
     let mut obs = vec![0.0; env.obs_dim()];
@@ -88,7 +80,7 @@ pub fn try_evaluate<E: Env, Err>(
         on_step(k, env, Outcome::Running);
         let mut steps = 0usize;
         loop {
-            decide(env, &obs, &mut action)?;
+            decide(env, &obs, &mut action, steps)?;
             let step = env.step(&action, &mut obs);
             steps += 1;
             total_return += step.reward as f64;

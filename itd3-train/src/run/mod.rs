@@ -1018,6 +1018,11 @@ impl<'a> RuntimePolicy<'a> {
         }
         Ok(Self { runtime })
     }
+
+    /// The learned memory's state (empty without one).
+    pub fn memory_state(&self) -> &[f32] {
+        self.runtime.memory_state()
+    }
 }
 
 impl Policy for RuntimePolicy<'_> {
