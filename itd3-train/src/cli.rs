@@ -1259,8 +1259,11 @@ struct HilFigures {
     board: &'static str,
     input: Input,
     steps: usize,
-    /// Steps whose action differed from the host runtime's in any bit.
+    /// Steps whose action (or learned memory's next state) differed from the host runtime's
+    /// in any bit.
     action_mismatches: usize,
+    /// Features of the learned memory whose state the host kept (0 without one).
+    memory_features: usize,
     round_trip_us: Option<Spread>,
     act_cycles: Option<Spread>,
     /// Recoveries from lost or damaged frames.
@@ -1321,6 +1324,7 @@ fn hil(args: HilArgs) -> Result<(), RunError> {
                 input: args.input,
                 steps: report.steps,
                 action_mismatches: report.mismatches,
+                memory_features: report.memory_features,
                 round_trip_us: report.round_trip_us,
                 act_cycles: report.act_cycles,
                 resyncs: report.resyncs.clone(),
@@ -1346,8 +1350,14 @@ fn hil(args: HilArgs) -> Result<(), RunError> {
         if let Some(c) = report.act_cycles {
             out!("cycles per act: median {:.0}, max {:.0}", c.median, c.max);
         }
+        let what = match report.memory_features {
+            0 => "actions".to_string(),
+            n => {
+                format!("actions and the learned memory's states ({n} features, kept by the host)")
+            }
+        };
         out!(
-            "actions bit-identical to the host runtime: {} of {} steps",
+            "{what} bit-identical to the host runtime: {} of {} steps",
             report.steps - report.mismatches,
             report.steps
         );

@@ -532,6 +532,8 @@ pub struct HilReport {
     /// Steps whose action, or learned memory's next state, differed from the host runtime's
     /// in any bit.
     pub mismatches: usize,
+    /// Features of the learned memory whose state the host kept and sent (0 without one).
+    pub memory_features: usize,
     /// Round trip per step (µs).
     pub round_trip_us: Option<Spread>,
     /// Cycles per `act` on the board, if it counts them.
@@ -616,6 +618,7 @@ pub fn run_episodes<L: Link>(
         eval,
         steps: round_trips.len(),
         mismatches,
+        memory_features: model.recurrent,
         round_trip_us: Spread::of(&mut round_trips),
         act_cycles: Spread::of(&mut cycles),
         resyncs: board.resyncs().to_vec(),

@@ -130,6 +130,7 @@ fn a_policy_with_a_learned_memory_is_driven_with_the_state_the_host_keeps() {
         let r = run_episodes(&mut b, &weights, &world, 5, 7, input).unwrap();
         assert_eq!(r.eval, want, "{input:?}");
         assert_eq!(r.mismatches, 0, "{input:?}");
+        assert_eq!(r.memory_features, 8);
         assert!(r.steps > 5);
         drop(b);
         thread.join().unwrap();
