@@ -32,6 +32,13 @@ pub struct Action {
     pub velocity: Velocity,
 }
 
+/// Where a learned memory's state sits in the scratch: right after the observation, which
+/// the actor reads with it as one input (empty without a memory).
+fn memory_range(model: &ModelSpec) -> core::ops::Range<usize> {
+    let at = obs_offset(model) + model.obs_dim;
+    at..at + model.recurrent
+}
+
 /// A policy that runs from a weight file in place, with `N` floats of scratch.
 pub struct Policy<'a, const N: usize> {
     model: ModelSpec,
@@ -141,12 +148,7 @@ impl<'a, const N: usize> Policy<'a, N> {
     /// Forgets the episode so far: a learned memory's state back to zero, as a new goal (an
     /// episode) begins. A memoryless policy has nothing to forget.
     pub fn reset(&mut self) {
-        let (at, n, r) = (
-            obs_offset(&self.model),
-            self.model.obs_dim,
-            self.model.recurrent,
-        );
-        if let Some(state) = self.scratch.get_mut(at + n..at + n + r) {
+        if let Some(state) = self.scratch.get_mut(memory_range(&self.model)) {
             state.fill(0.0);
         }
     }
@@ -155,12 +157,8 @@ impl<'a, const N: usize> Policy<'a, N> {
     /// protocol's requests carry it). Returns `false` and changes nothing unless `state` has
     /// the memory's width (`ModelSpec::recurrent`; empty without a memory) and is finite.
     pub fn set_memory_state(&mut self, state: &[f32]) -> bool {
-        let (at, n, r) = (
-            obs_offset(&self.model),
-            self.model.obs_dim,
-            self.model.recurrent,
-        );
-        match self.scratch.get_mut(at + n..at + n + r) {
+        let r = self.model.recurrent;
+        match self.scratch.get_mut(memory_range(&self.model)) {
             Some(slot) if state.len() == r && state.iter().all(|v| v.is_finite()) => {
                 slot.copy_from_slice(state);
                 true
@@ -171,12 +169,7 @@ impl<'a, const N: usize> Policy<'a, N> {
 
     /// The learned memory's state (empty without one).
     pub fn memory_state(&self) -> &[f32] {
-        let (at, n, r) = (
-            obs_offset(&self.model),
-            self.model.obs_dim,
-            self.model.recurrent,
-        );
-        self.scratch.get(at + n..at + n + r).unwrap_or(&[])
+        self.scratch.get(memory_range(&self.model)).unwrap_or(&[])
     }
 
     /// The network on the observation at the end of the scratch; the stop action if the
