@@ -590,13 +590,22 @@ pub fn run_episodes<L: Link>(
                 board.act_scan(&env.scan(), [goal.x, goal.y], env.history(), &memory)?
             }
         };
+        if got.memory.len() != memory.len() {
+            return Err(HilError::Protocol {
+                sent: board.line.seq.wrapping_sub(1),
+                got: format!(
+                    "a memory state of {} features for a model of {}",
+                    got.memory.len(),
+                    memory.len()
+                ),
+            });
+        }
         host.act(obs, &mut host_action);
-        let same_state = got.memory.len() == memory.len()
-            && got
-                .memory
-                .iter()
-                .zip(host.memory_state())
-                .all(|(a, b)| a.to_bits() == b.to_bits());
+        let same_state = got
+            .memory
+            .iter()
+            .zip(host.memory_state())
+            .all(|(a, b)| a.to_bits() == b.to_bits());
         if got.normalized.map(f32::to_bits) != host_action.map(f32::to_bits) || !same_state {
             mismatches += 1;
         }
